@@ -9,8 +9,8 @@ for an int32 accumulator with TFLite / CMSIS-NN's "double rounding":
 
     left  = max(shift, 0),  right = max(-shift, 0)
     x     = acc * 2^left                                  (must fit int32)
-    high  = SaturatingRoundingDoublingHighMul(x, m)       (round half away from zero)
-          = saturate((x * m + nudge) >> 31 toward zero),  nudge = 2^30 if x*m >= 0 else 1 - 2^30
+    high  = SaturatingRoundingDoublingHighMul(x, m)       (round to nearest, ties toward +inf)
+          = saturate((x * m + nudge) / 2^31 truncated),   nudge = 2^30 if x*m >= 0 else 1 - 2^30
     out   = RoundingDivideByPOT(high, right)              (round half away from zero)
           = (high >> right) + (remainder > threshold)
             with mask = 2^right - 1, remainder = high & mask,
