@@ -1,0 +1,59 @@
+"""The C compilers gideon-deploy drives: host gcc (with sanitizers) and arm-none-eabi-gcc.
+
+One place names the flags so that tests, ``verify`` and the firmware Makefiles agree:
+strict C99 (``-std=c99 -Wall -Wextra -Werror -pedantic``), no FMA contraction, and on the
+host ASan + UBSan with every UB report fatal.
+"""
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Sequence
+
+from ..errors import BadInputError, InternalError
+
+WARN_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off"]
+SANITIZE_FLAGS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+                  "-fno-omit-frame-pointer"]
+HOST_FLAGS = WARN_FLAGS + ["-O1", "-g"] + SANITIZE_FLAGS
+ARM_CPU_FLAGS = ["-mcpu=cortex-m55", "-mthumb", "-mfloat-abi=hard"]
+ARM_FLAGS = WARN_FLAGS + ARM_CPU_FLAGS + ["-O2", "-g", "-ffunction-sections", "-fdata-sections"]
+SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0",
+                 "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
+
+
+def find_tool(name: str) -> str:
+    """The path of a toolchain program, or BadInputError saying how to install it."""
+    path = shutil.which(name)
+    if path is None:
+        raise BadInputError(f"{name} is not on PATH: install it (Debian: gcc, gcc-arm-none-eabi, "
+                            "qemu-system-arm) to build and verify generated C")
+    return path
+
+
+def run_tool(cmd: Sequence[str], cwd: Path | None = None, what: str = "compile") -> str:
+    """Run a compiler/linker command; raise InternalError with its output when it fails."""
+    proc = subprocess.run(list(cmd), cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise InternalError(f"{what} failed ({' '.join(cmd[:3])} ...):\n{proc.stdout}{proc.stderr}")
+    return proc.stdout
+
+
+def compile_host(sources: Sequence[Path], out: Path, include: Sequence[Path] = (),
+                 extra: Sequence[str] = (), sanitize: bool = True) -> Path:
+    """Build a host executable with gcc; sanitizers on by default."""
+    flags = HOST_FLAGS if sanitize else WARN_FLAGS + ["-O2"]
+    cmd = [find_tool("gcc"), *flags, *extra, *[f"-I{p}" for p in include],
+           *[str(s) for s in sources], "-o", str(out), "-lm"]
+    run_tool(cmd, what=f"host build of {out.name}")
+    return out
+
+
+def compile_arm_object(source: Path, out: Path, include: Sequence[Path] = (),
+                       extra: Sequence[str] = ()) -> Path:
+    """Compile one C file for the Cortex-M55 (hard float) into an object file."""
+    cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, *extra, *[f"-I{p}" for p in include],
+           "-c", str(source), "-o", str(out)]
+    run_tool(cmd, what=f"arm build of {source.name}")
+    return out

@@ -1,0 +1,74 @@
+/* gd_common.h - types and the one requantization rule shared by every gideon-deploy kernel.
+ *
+ * Plain C99, no allocation, no floating point. Copied verbatim into every build by
+ * gideon-deploy's code generator; the Python specification is gideon_deploy/fixedpoint.py
+ * and both are tested against the same values.
+ *
+ * Requantization ("double rounding", TFLite / CMSIS-NN default): a real multiplier
+ * M = m * 2^(shift - 31) with m an int32 in [2^30, 2^31) is applied to an int32
+ * accumulator as
+ *     x    = acc * 2^max(shift, 0)                       (fits int32: checked in Python)
+ *     high = SaturatingRoundingDoublingHighMul(x, m)     (round to nearest, ties to +inf)
+ *     out  = RoundingDivideByPOT(high, max(-shift, 0))  (round half away from zero)
+ */
+#ifndef GD_COMMON_H
+#define GD_COMMON_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#define GD_INT32_MIN (-2147483647 - 1)
+#define GD_INT32_MAX 2147483647
+
+/* (a * b * 2 + 2^31 rounding) / 2^32: the high half of the doubled product, rounded.
+ * The product of two int32 fits int64 (|a*b| <= 2^62); only INT32_MIN * INT32_MIN would
+ * not fit the int32 result, and it saturates. */
+static inline int32_t gd_srdhm(int32_t a, int32_t b)
+{
+    int64_t ab, nudge, total;
+    if (a == GD_INT32_MIN && b == GD_INT32_MIN) {
+        return GD_INT32_MAX;
+    }
+    ab = (int64_t)a * (int64_t)b;
+    nudge = (ab >= 0) ? ((int64_t)1 << 30) : (1 - ((int64_t)1 << 30));
+    total = ab + nudge;
+    /* C99 integer division truncates toward zero, exactly what the spec says;
+     * a right shift would floor negative values instead. */
+    return (int32_t)(total / ((int64_t)1 << 31));
+}
+
+/* x / 2^exponent rounded half away from zero, exponent in [0, 31].
+ * Hazard: x >> exponent on a negative value is implementation-defined in C99; every
+ * compiler we support (gcc, arm-none-eabi-gcc, clang) shifts arithmetically, and the
+ * host tests check it. The mask is built in int64 so exponent 31 does not overflow. */
+static inline int32_t gd_rounding_divide_by_pot(int32_t x, int32_t exponent)
+{
+    const int64_t mask = ((int64_t)1 << exponent) - 1;
+    const int64_t remainder = (int64_t)x & mask;
+    const int64_t threshold = (mask >> 1) + ((x < 0) ? 1 : 0);
+    return (int32_t)(((int64_t)x >> exponent) + ((remainder > threshold) ? 1 : 0));
+}
+
+/* round(acc * m * 2^(shift - 31)), before the output offset and clamp.
+ * acc * 2^left is formed by multiplication (a left shift of a negative value is
+ * undefined behaviour in C99); Python's requantize raises when it would leave int32,
+ * so every accumulator that reaches here fits. */
+static inline int32_t gd_requantize(int32_t acc, int32_t m, int32_t shift)
+{
+    const int32_t left = (shift > 0) ? shift : 0;
+    const int32_t right = (shift > 0) ? 0 : -shift;
+    const int32_t x = (int32_t)((int64_t)acc * ((int64_t)1 << left));
+    return gd_rounding_divide_by_pot(gd_srdhm(x, m), right);
+}
+
+static inline int32_t gd_clamp(int32_t v, int32_t lo, int32_t hi)
+{
+    return (v < lo) ? lo : ((v > hi) ? hi : v);
+}
+
+static inline int8_t gd_sat_s8(int32_t v)
+{
+    return (int8_t)gd_clamp(v, -128, 127);
+}
+
+#endif /* GD_COMMON_H */
