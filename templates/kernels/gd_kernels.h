@@ -1,10 +1,12 @@
 /* gd_kernels.h - the gideon-deploy int8 kernel library: one params struct per kernel family.
  *
- * Field names follow the integer-only params dataclasses of gideon_deploy/intparams.py (a
- * test checks that they agree); geometry fields (in_c, in_h, ...) come from the IR shapes.
- * Layout is NCHW with batch 1, as in the IR. Every kernel is one readable loop nest in TFLite
- * Micro's reference style; the int8 interpreter (gideon_deploy/interp/int8.py) is the
- * specification they match bit for bit.
+ * Field names are those of the integer-only params dataclasses in gideon_deploy/intparams.py
+ * (tests/codegen/test_struct_sync.py checks it); string fields of a dataclass (kind, mode)
+ * select the C function in Python and have no field here, an Optional array is a NULL
+ * pointer, an Optional nested params struct a NULL pointer. Geometry fields (in_c, in_h, ...)
+ * come from the IR shapes. Layout is NCHW with batch 1, as in the IR. Each kernel is one
+ * readable loop nest in TFLite Micro's reference style; the int8 interpreter
+ * (gideon_deploy/interp/int8.py) is the specification they match bit for bit.
  */
 #ifndef GD_KERNELS_H
 #define GD_KERNELS_H
@@ -14,53 +16,123 @@
 /* Which output rows a call computes and which rows its buffers hold (row bands / tiles). */
 typedef struct {
     int32_t row_begin, row_end;  /* output rows computed: [row_begin, row_end) */
-    int32_t in_row0, in_rows;    /* the input buffer holds rows in_row0 .. in_row0+in_rows-1 */
-    int32_t out_row0, out_rows;  /* the output buffer likewise */
+    int32_t in_rows, out_rows;   /* rows the buffers hold; row y lives in slot y % rows */
 } gd_band_t;
 
+/* RequantParams: y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset). */
 typedef struct {
-    int32_t in_c, in_h, in_w, out_c, out_h, out_w;
-    int32_t kernel_h, kernel_w, stride_h, stride_w, pad_top, pad_left, dilation_h, dilation_w;
-    int32_t groups;
-    int32_t input_offset, output_offset, act_min, act_max;
+    int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
+    int32_t identity;  /* scales and zero points equal: a copy */
+} gd_requant_params_t;
+
+/* ConvParams (kinds conv and depthwise; Affine arrives as a depthwise 1x1). */
+typedef struct {
+    int32_t in_c, in_h, in_w, out_c, out_h, out_w, kernel_h, kernel_w;
+    int32_t stride_h, stride_w, dilation_h, dilation_w;
+    int32_t pad_top, pad_left, pad_bottom, pad_right;
+    int32_t groups, depth_multiplier, output_pad_h, output_pad_w;
+    int32_t input_offset, output_offset, activation_min, activation_max;
     const int8_t *weights;             /* [out_c][in_c/groups][kernel_h][kernel_w] */
     const int32_t *bias;               /* [out_c], scale s_in * s_w[oc] */
     const int32_t *output_multiplier;  /* [out_c] */
     const int32_t *output_shift;       /* [out_c] */
-} gd_conv2d_params_t;
+} gd_conv_params_t;
 
+/* AddParams (Add, Sub) with 4-D broadcasting: element strides per input, 0 where broadcast. */
+typedef struct {
+    int32_t out_shape[4], input1_strides[4], input2_strides[4];
+    int32_t subtract, left_shift;
+    int32_t input1_offset, input1_multiplier, input1_shift;
+    int32_t input2_offset, input2_multiplier, input2_shift;
+    int32_t output_offset, output_multiplier, output_shift, activation_min, activation_max;
+    const int8_t *input1_const, *input2_const;  /* constant operand, or NULL */
+} gd_add_params_t;
+
+typedef struct {
+    int32_t out_shape[4], input1_strides[4], input2_strides[4];
+    int32_t input1_offset, input2_offset;
+    int32_t output_offset, output_multiplier, output_shift, activation_min, activation_max;
+    const int8_t *input1_const, *input2_const;
+} gd_mul_params_t;
+
+/* ConcatParams: per input the requant to the output scale; outer / inner element counts. */
+typedef struct {
+    int32_t axis, num_inputs, outer, out_inner;
+    const int32_t *inner;                /* [num_inputs]: elements per outer index */
+    const gd_requant_params_t *inputs;   /* [num_inputs] */
+    const int8_t *const *input_consts;   /* [num_inputs], NULL entries for run-time inputs */
+} gd_concat_params_t;
+
+/* PoolParams (MaxPool, AveragePool). */
 typedef struct {
     int32_t channels, in_h, in_w, out_h, out_w;
-    int32_t kernel_h, kernel_w, stride_h, stride_w, pad_top, pad_left, dilation_h, dilation_w;
-} gd_maxpool_params_t;
+    int32_t kernel_h, kernel_w, stride_h, stride_w, dilation_h, dilation_w;
+    int32_t pad_top, pad_left, pad_bottom, pad_right, count_include_pad;
+    int32_t input_offset, output_offset, activation_min, activation_max;
+    const gd_requant_params_t *requant;  /* max pool's rescale, or NULL */
+    const int32_t *count_multiplier;     /* average: [kernel_h*kernel_w + 1] by divisor, or NULL */
+    const int32_t *count_shift;
+} gd_pool_params_t;
 
 typedef struct {
-    const int8_t *table;  /* [256], indexed by x + 128 */
+    int32_t channels, count;
+    int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
+} gd_global_pool_params_t;
+
+/* ResizeParams (H and W of an NCHW tensor); linear weights in Q(weight_bits). */
+typedef struct {
+    int32_t channels, in_h, in_w, out_h, out_w;
+    int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
+    int32_t weight_bits;
+    const int32_t *index0_h, *index1_h, *weight1_h;  /* [out_h] */
+    const int32_t *index0_w, *index1_w, *weight1_w;  /* [out_w] */
+    const gd_requant_params_t *requant;              /* nearest: the rescale, or NULL */
+} gd_resize_params_t;
+
+/* LutParams: y = table[x + table_offset], one table of 256 per channel when channel_axis >= 0. */
+typedef struct {
+    int32_t count, channels, inner;  /* inner = elements per channel (per-channel tables) */
+    const int8_t *table;
+    int32_t table_offset, channel_axis;
 } gd_lut_params_t;
 
 typedef struct {
-    int32_t input_offset, multiplier, shift, output_offset, act_min, act_max;
-} gd_requant_params_t;
+    int32_t outer, axis_size, inner;
+    int32_t axis;
+    const int32_t *exp_table;  /* [256], by max - x */
+    int32_t exp_bits, inv_output_scale, inv_scale_bits, output_offset, activation_min, activation_max;
+} gd_softmax_params_t;
 
 typedef struct {
-    int32_t out_shape[4];
-    int32_t in_strides[4];
-    int32_t start;
-} gd_gather4d_params_t;
+    int32_t outer, axis_size, inner;
+    int32_t axis, input_offset, min_norm, norm_frac_bits, inv_output_scale, inv_scale_bits;
+    int32_t output_offset, activation_min, activation_max;
+} gd_l2norm_params_t;
+
+/* Every MoveParams kind but depth_to_space lowers (in Python) to strided gathers:
+ * y[a, b, c, d] = x[start + a*s0 + b*s1 + c*s2 + d*s3]. */
+typedef struct {
+    int32_t out_shape[4], in_strides[4], start;
+} gd_gather_params_t;
 
 typedef struct {
-    int32_t out_c, in_h, in_w, blocksize, crd;
+    int32_t out_c, in_h, in_w, blocksize, crd;  /* crd: mode CRD (else DCR, ONNX's default) */
 } gd_depth_to_space_params_t;
 
-void gd_conv2d_s8(const gd_conv2d_params_t *p, const gd_band_t *band, const int8_t *input,
-                  int8_t *output);
-void gd_maxpool_s8(const gd_maxpool_params_t *p, const gd_band_t *band, const int8_t *input,
-                   int8_t *output);
-void gd_lut_s8(const gd_lut_params_t *p, const int8_t *input, int8_t *output, int32_t count);
-void gd_requant_copy_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output,
-                        int32_t count);
-void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count);
-void gd_gather4d_s8(const gd_gather4d_params_t *p, const int8_t *input, int8_t *output);
+void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
+void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8_t *output);
+void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
+void gd_avgpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
+void gd_global_pool_s8(const gd_global_pool_params_t *p, int32_t is_max, const int8_t *input, int8_t *output);
+void gd_resize_linear_s8(const gd_resize_params_t *p, const int8_t *input, int8_t *output);
+void gd_resize_nearest_s8(const gd_resize_params_t *p, const int8_t *input, int8_t *output);
+void gd_lut_s8(const gd_lut_params_t *p, const int8_t *input, int8_t *output);
+void gd_softmax_s8(const gd_softmax_params_t *p, const int8_t *input, int8_t *output);
+void gd_l2norm_s8(const gd_l2norm_params_t *p, const int8_t *input, int8_t *output);
+void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
+void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const int8_t *input, int8_t *output);
 
 #endif /* GD_KERNELS_H */

@@ -1,44 +1,59 @@
-/* gd_move_s8.c - int8 data movement and table lookups: nothing here does arithmetic on
- * values except gd_lut_s8 (a 256-entry table computed in Python) and gd_requant_copy_s8
- * (a rescale with the common requantization rule).
+/* gd_move_s8.c - int8 data movement, rescales and table lookups.
+ * Nothing here does arithmetic on values except the requantization rule of gd_common.h and
+ * table lookups whose tables Python computed.
  */
 #include "gd_kernels.h"
 
-/* y[i] = table[x[i] + 128]: Sigmoid and other monotone int8 -> int8 functions. The table is
- * built by the quantizer from the exact real function; C only indexes it. */
-void gd_lut_s8(const gd_lut_params_t *p, const int8_t *input, int8_t *output, int32_t count)
+static int8_t requant_one(const gd_requant_params_t *p, int32_t x)
+{
+    int32_t v;
+    if (p->identity) {
+        return (int8_t)x;
+    }
+    v = gd_requantize(x + p->input_offset, p->multiplier, p->shift) + p->output_offset;
+    return (int8_t)gd_clamp(v, p->activation_min, p->activation_max);
+}
+
+/* y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset); a copy when
+ * identity. Works in place (input == output). */
+void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count)
 {
     int32_t i;
     for (i = 0; i < count; ++i) {
-        output[i] = p->table[(int32_t)input[i] + 128];
+        output[i] = requant_one(p, input[i]);
     }
 }
 
-/* y = clamp(requantize(x + input_offset, m, shift) + output_offset): a change of
- * quantization (Concat inputs with foreign qparams, standalone rescale). With identical
- * qparams Python binds a plain copy instead. */
-void gd_requant_copy_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output,
-                        int32_t count)
+/* y = table[x + table_offset], per channel: table[c * 256 + x + table_offset]. table_offset is
+ * -qmin of the input (128 for int8), so the index is always in [0, 255]. */
+void gd_lut_s8(const gd_lut_params_t *p, const int8_t *input, int8_t *output)
 {
     int32_t i;
-    for (i = 0; i < count; ++i) {
-        const int32_t v = gd_requantize((int32_t)input[i] + p->input_offset, p->multiplier, p->shift);
-        output[i] = (int8_t)gd_clamp(v + p->output_offset, p->act_min, p->act_max);
+    for (i = 0; i < p->count; ++i) {
+        const int32_t c = (p->channel_axis >= 0) ? (i / p->inner) % p->channels : 0;
+        output[i] = p->table[c * 256 + (int32_t)input[i] + p->table_offset];
     }
 }
 
-void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count)
+/* Concat: out[o, offset_k + j] = requant_k(in_k[o, j]) for outer index o, j < inner[k]. */
+void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8_t *output)
 {
-    int32_t i;
-    for (i = 0; i < count; ++i) {
-        output[i] = input[i];
+    int32_t k, o, j, offset = 0;
+    for (k = 0; k < p->num_inputs; ++k) {
+        const int8_t *in = (p->input_consts[k] != NULL) ? p->input_consts[k] : inputs[k];
+        for (o = 0; o < p->outer; ++o) {
+            for (j = 0; j < p->inner[k]; ++j) {
+                output[(size_t)o * (size_t)p->out_inner + (size_t)(offset + j)] =
+                    requant_one(&p->inputs[k], in[(size_t)o * (size_t)p->inner[k] + (size_t)j]);
+            }
+        }
+        offset += p->inner[k];
     }
 }
 
-/* A 4-D strided gather: y[n, c, h, w] = x[start + n*step0, ...] (Slice with steps, Gather
- * of one index along an axis, Transpose-free Reshape of a view). Offsets are in elements
- * of the input; strides may be negative for a reversing Slice. */
-void gd_gather4d_s8(const gd_gather4d_params_t *p, const int8_t *input, int8_t *output)
+/* A 4-D strided gather (Reshape, Transpose, Slice, Gather, Split as index arithmetic that
+ * Python lowered to start + strides; strides may be negative for a reversing Slice). */
+void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output)
 {
     int32_t a, b, c, d;
     size_t o = 0;

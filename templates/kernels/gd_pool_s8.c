@@ -1,16 +1,27 @@
-/* gd_pool_s8.c - int8 max pooling, NCHW.
+/* gd_pool_s8.c - int8 max / average pooling and global pooling, NCHW, banded.
  *
- * Reference semantics (interp/int8.py, op MaxPool): y[c, oy, ox] = max over the window
- * x[c, oy*stride_h - pad_top + ky*dilation_h, ...] of the taps inside the input; padded taps
- * never win (ONNX pads MaxPool with -inf). Max commutes with the monotone affine map
- * between equal input and output quantization, so no requantization happens: the
- * quantizer gives MaxPool's output its input's scale and zero point. The window always
- * holds at least one real tap (ONNX requires pads < kernel), so -128 never leaks in.
+ * Reference semantics (interp/int8.py, PoolParams):
+ *   max:     y = requant(max of the window's real taps); padded taps never win (ONNX pads
+ *            MaxPool with -inf) and every window holds a real tap (pads < kernel).
+ *   average: acc = sum (x + input_offset) over the window's real taps, n = kernel_h*kernel_w
+ *            when count_include_pad else the real taps; y = clamp(requantize(acc,
+ *            count_multiplier[n], count_shift[n]) + output_offset). |acc| <= 255 * n.
+ * Rows are addressed modulo band->in_rows / out_rows, so the same call runs on a whole
+ * tensor (rows = height) or on a rolling line buffer of a tiled segment.
  */
 #include "gd_kernels.h"
 
-void gd_maxpool_s8(const gd_maxpool_params_t *p, const gd_band_t *band, const int8_t *input,
-                   int8_t *output)
+static int8_t requant_value(const gd_requant_params_t *p, int32_t x)
+{
+    int32_t v;
+    if (p == NULL || p->identity) {
+        return (int8_t)x;
+    }
+    v = gd_requantize(x + p->input_offset, p->multiplier, p->shift) + p->output_offset;
+    return (int8_t)gd_clamp(v, p->activation_min, p->activation_max);
+}
+
+void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output)
 {
     int32_t c, oy, ox, ky, kx;
     for (c = 0; c < p->channels; ++c) {
@@ -21,19 +32,73 @@ void gd_maxpool_s8(const gd_maxpool_params_t *p, const gd_band_t *band, const in
                 int32_t best = -128;
                 for (ky = 0; ky < p->kernel_h; ++ky) {
                     const int32_t iy = oy * p->stride_h - p->pad_top + ky * p->dilation_h;
+                    const int8_t *row;
+                    if (iy < 0 || iy >= p->in_h) {
+                        continue;
+                    }
+                    row = in_c + (size_t)(iy % band->in_rows) * (size_t)p->in_w;
+                    for (kx = 0; kx < p->kernel_w; ++kx) {
+                        const int32_t ix = ox * p->stride_w - p->pad_left + kx * p->dilation_w;
+                        if (ix >= 0 && ix < p->in_w && row[ix] > best) {
+                            best = row[ix];
+                        }
+                    }
+                }
+                out_c[(size_t)(oy % band->out_rows) * (size_t)p->out_w + (size_t)ox] = requant_value(p->requant, best);
+            }
+        }
+    }
+}
+
+void gd_avgpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output)
+{
+    int32_t c, oy, ox, ky, kx;
+    for (c = 0; c < p->channels; ++c) {
+        const int8_t *in_c = input + (size_t)c * (size_t)band->in_rows * (size_t)p->in_w;
+        int8_t *out_c = output + (size_t)c * (size_t)band->out_rows * (size_t)p->out_w;
+        for (oy = band->row_begin; oy < band->row_end; ++oy) {
+            for (ox = 0; ox < p->out_w; ++ox) {
+                int32_t acc = 0, taps = 0, n, y;
+                for (ky = 0; ky < p->kernel_h; ++ky) {
+                    const int32_t iy = oy * p->stride_h - p->pad_top + ky * p->dilation_h;
                     if (iy < 0 || iy >= p->in_h) {
                         continue;
                     }
                     for (kx = 0; kx < p->kernel_w; ++kx) {
                         const int32_t ix = ox * p->stride_w - p->pad_left + kx * p->dilation_w;
                         if (ix >= 0 && ix < p->in_w) {
-                            const int32_t v = in_c[(size_t)(iy - band->in_row0) * (size_t)p->in_w + (size_t)ix];
-                            best = (v > best) ? v : best;
+                            acc += (int32_t)in_c[(size_t)(iy % band->in_rows) * (size_t)p->in_w + (size_t)ix] + p->input_offset;
+                            taps++;
                         }
                     }
                 }
-                out_c[(size_t)(oy - band->out_row0) * (size_t)p->out_w + (size_t)ox] = (int8_t)best;
+                n = p->count_include_pad ? p->kernel_h * p->kernel_w : taps;
+                y = gd_requantize(acc, p->count_multiplier[n], p->count_shift[n]) + p->output_offset;
+                out_c[(size_t)(oy % band->out_rows) * (size_t)p->out_w + (size_t)ox] =
+                    (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
             }
         }
+    }
+}
+
+/* Global average (sum then one requantize; |sum| <= 255 * count, checked in Python) or max. */
+void gd_global_pool_s8(const gd_global_pool_params_t *p, int32_t is_max, const int8_t *input, int8_t *output)
+{
+    int32_t c, i;
+    for (c = 0; c < p->channels; ++c) {
+        const int8_t *x = input + (size_t)c * (size_t)p->count;
+        int32_t acc = is_max ? -128 : 0, y;
+        for (i = 0; i < p->count; ++i) {
+            if (is_max) {
+                acc = (x[i] > acc) ? x[i] : acc;
+            } else {
+                acc += (int32_t)x[i] + p->input_offset;
+            }
+        }
+        if (is_max) {
+            acc += p->input_offset;
+        }
+        y = gd_requantize(acc, p->multiplier, p->shift) + p->output_offset;
+        output[c] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
     }
 }

@@ -7,16 +7,15 @@
  *   y = clamp(gd_requantize(acc, output_multiplier[oc], output_shift[oc]) + output_offset,
  *             act_min, act_max)
  * Weights are symmetric (zero point 0), OIHW as in ONNX. Only output rows
- * band->row_begin .. row_end - 1 are computed, so the generated code can run a convolution
- * band by band; the buffers hold in_rows / out_rows rows from in_row0 / out_row0 on
- * (0 and the full heights for a whole tensor).
+ * band->row_begin .. row_end - 1 are computed, and rows are addressed modulo band->in_rows /
+ * out_rows: the same call runs on a whole tensor (rows = height) or on the rolling line
+ * buffers of a tiled segment.
  */
 #include "gd_kernels.h"
 
-void gd_conv2d_s8(const gd_conv2d_params_t *p, const gd_band_t *band, const int8_t *input,
+void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input,
                   int8_t *output)
 {
-    const int32_t in_row0 = band->in_row0, out_row0 = band->out_row0;
     const int32_t in_c_per_group = p->in_c / p->groups;
     const int32_t out_c_per_group = p->out_c / p->groups;
     int32_t oc, oy, ox, ic, ky, kx;
@@ -43,14 +42,14 @@ void gd_conv2d_s8(const gd_conv2d_params_t *p, const gd_band_t *band, const int8
                             if (ix < 0 || ix >= p->in_w) {
                                 continue;
                             }
-                            xv = input[((size_t)c * (size_t)band->in_rows + (size_t)(iy - in_row0)) * (size_t)p->in_w + (size_t)ix];
+                            xv = input[((size_t)c * (size_t)band->in_rows + (size_t)(iy % band->in_rows)) * (size_t)p->in_w + (size_t)ix];
                             acc += (xv + p->input_offset) * (int32_t)w_oc[(ic * p->kernel_h + ky) * p->kernel_w + kx];
                         }
                     }
                 }
                 out = gd_requantize(acc, p->output_multiplier[oc], p->output_shift[oc]) + p->output_offset;
-                output[((size_t)oc * (size_t)band->out_rows + (size_t)(oy - out_row0)) * (size_t)p->out_w + (size_t)ox] =
-                    (int8_t)gd_clamp(out, p->act_min, p->act_max);
+                output[((size_t)oc * (size_t)band->out_rows + (size_t)(oy % band->out_rows)) * (size_t)p->out_w + (size_t)ox] =
+                    (int8_t)gd_clamp(out, p->activation_min, p->activation_max);
             }
         }
     }
