@@ -1,0 +1,51 @@
+"""`gideon-deploy zoo list` and `gideon-deploy zoo export NAME [options] -o OUT.onnx`."""
+from __future__ import annotations
+
+import click
+
+from .. import zoo as zoo_lib
+
+
+@click.group("zoo")
+def zoo() -> None:
+    """The model zoo: the Gideon reference network and SuperPoint, exported to ONNX."""
+
+
+@zoo.command("list")
+def list_cmd() -> None:
+    """List the zoo's models with a one-line description and their defaults."""
+    for name, description, defaults in zoo_lib.list_models():
+        click.echo(f"{name:<11} {description}")
+        click.echo(f"{'':<11} defaults: {defaults}")
+
+
+# Values stay strings here so that the library validates them and a bad value
+# gets the bad-input exit code with the allowed range, like every other input.
+@zoo.command("export")
+@click.argument("name")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Output .onnx file.")
+@click.option("--norm", help="gideon: affine (default) or batchnorm.")
+@click.option("--act", help="gideon: relu (default) or pwl (Hardtanh/Hardsigmoid).")
+@click.option("--desc-dim", help="gideon: descriptor size, 8..512 (default 64).")
+@click.option("--blocks", help="gideon: body blocks among conv,residual,bottleneck,inception "
+                               "(default inception,residual,inception,residual).")
+@click.option("--channels", help="gideon: body width, a multiple of 8 (default 96).")
+@click.option("--height", help="Input height, a multiple of 8 (default 192).")
+@click.option("--width", help="Input width, a multiple of 8 (default 256).")
+@click.option("--seed", help="Seed of the untrained weights (default 0).")
+@click.option("--weights", help="A state dict (.pth) to load, e.g. MagicLeap's superpoint_v1.pth.")
+@click.option("--adaptive-threshold", type=float, help="Detection threshold to record in the metadata.")
+def export_cmd(name: str, output: str, adaptive_threshold: float | None, **options) -> None:
+    """Export zoo model NAME (gideon or superpoint) to ONNX; prints its size figures."""
+    fig = zoo_lib.export(name, output, adaptive_threshold=adaptive_threshold, **options)
+    click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): {name} at 1x1x{fig['height']}x{fig['width']}")
+    click.echo(f"  params {fig['params']:,} ({fig['conv_layers']} convs)")
+    click.echo(f"  int8 weights {fig['int8_weight_bytes'] / 1024:.2f} KB "
+               f"({fig['int8_weight_bytes']:,} B = int8 conv weights + int32 biases)")
+    click.echo(f"  MACs {fig['macs'] / 1e6:.1f} M")
+    click.echo(f"  largest activation {fig['largest_activation_bytes'] / 1024:.1f} KB int8 "
+               f"({fig['largest_activation']})")
+
+
+def register(group: click.Group) -> None:
+    group.add_command(zoo)
