@@ -1,0 +1,119 @@
+"""Network variants as extractors: float32 and ORT-quantized int8 on onnxruntime.
+
+``OrtModel(path)`` runs the original ONNX file with onnxruntime (CPU, one
+thread, all graph optimisations) and turns each image into a ``Frame``.
+``ort_quantize(path, calib)`` is the reference third row: onnxruntime's
+``quantize_static`` with QDQ format, per-channel int8 weights, int8
+activations and MinMax calibration over the calibration photos, preprocessed
+exactly as the evaluation images are (adapters.prepare_input).
+"""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BadInputError, UnsupportedModelError
+from .adapters import Layout, decode_heatmap, descriptor_map, detect_layout, prepare_input
+from .datasets import list_images, read_image
+from .keypoints import METADATA_KEY, fixed_point_scores
+from .protocol import Frame
+
+
+def _session(model: str | Path | bytes):
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    try:
+        src = model if isinstance(model, bytes) else str(model)
+        return ort.InferenceSession(src, opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # noqa: BLE001 - onnxruntime raises several unrelated types
+        where = "the quantized model" if isinstance(model, bytes) else str(model)
+        raise BadInputError(f"{where}: onnxruntime cannot load it ({str(exc).splitlines()[0]})") from None
+
+
+def model_input(session, input_shapes: dict | None = None) -> tuple[str, int, tuple[int, int]]:
+    """(input name, channels, (H, W)) of a single-image NCHW model."""
+    inputs = session.get_inputs()
+    if len(inputs) != 1:
+        raise UnsupportedModelError(f"eval needs a model with one image input, this one has "
+                                    f"{', '.join(i.name for i in inputs)}")
+    inp = inputs[0]
+    shape = tuple((input_shapes or {}).get(inp.name, inp.shape))
+    if len(shape) != 4 or not all(isinstance(d, int) and d > 0 for d in shape):
+        raise UnsupportedModelError(f"input {inp.name!r} has shape {inp.shape}; give a fixed one with "
+                                    f"--input-shape {inp.name}=1,C,H,W")
+    if shape[0] != 1:
+        raise UnsupportedModelError(f"input {inp.name!r}: batch {shape[0]}, eval runs batch 1")
+    return inp.name, int(shape[1]), (int(shape[2]), int(shape[3]))
+
+
+def metadata_threshold(session) -> float | None:
+    """The model's trained adaptive threshold (metadata_props 'adaptive_threshold'), if any."""
+    meta = session.get_modelmeta().custom_metadata_map
+    if METADATA_KEY not in meta:
+        return None
+    try:
+        value = float(meta[METADATA_KEY])
+    except ValueError:
+        raise BadInputError(f"metadata {METADATA_KEY}={meta[METADATA_KEY]!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise BadInputError(f"metadata {METADATA_KEY}={value} is outside [0, 1]")
+    return value
+
+
+class OrtModel:
+    """An ONNX model on onnxruntime as an extractor: image -> Frame."""
+
+    def __init__(self, model: str | Path | bytes, input_shapes: dict | None = None,
+                 heatmap_output: str | None = None, desc_output: str | None = None,
+                 layout: Layout | None = None):
+        self.session = _session(model)
+        self.input_name, self.channels, self.size = model_input(self.session, input_shapes)
+        self.output_names = [o.name for o in self.session.get_outputs()]
+        self.metadata_threshold = metadata_threshold(self.session)
+        self._names = (heatmap_output, desc_output)
+        self.layout = layout
+
+    def run(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        outs = self.session.run(None, {self.input_name: x})
+        return dict(zip(self.output_names, outs))
+
+    def outputs(self, img: np.ndarray) -> dict[str, np.ndarray]:
+        outs = self.run(prepare_input(img, self.channels, self.size))
+        if self.layout is None:
+            self.layout = detect_layout(outs, self.size, *self._names)
+        return outs
+
+    def __call__(self, img: np.ndarray) -> Frame:
+        outs = self.outputs(img)
+        return Frame(fixed_point_scores(decode_heatmap(self.layout, outs)),
+                     descriptor_map(self.layout, outs))
+
+
+def ort_quantize(model: str | Path, calib: str | Path, input_shapes: dict | None = None) -> bytes:
+    """onnxruntime quantize_static (QDQ, per-channel, int8, MinMax) -> the QDQ model's bytes."""
+    from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, QuantFormat,
+                                          QuantType, quantize_static)
+
+    probe = OrtModel(model, input_shapes)
+    files = iter(list_images(calib))
+
+    class Reader(CalibrationDataReader):
+        def get_next(self):
+            path = next(files, None)
+            if path is None:
+                return None
+            return {probe.input_name: prepare_input(read_image(path), probe.channels, probe.size)}
+
+    reader = Reader()
+    with tempfile.TemporaryDirectory(prefix="gideon-ort-int8-") as tmp:
+        out = Path(tmp) / "model_qdq.onnx"
+        quantize_static(str(model), str(out), reader, quant_format=QuantFormat.QDQ, per_channel=True,
+                        activation_type=QuantType.QInt8, weight_type=QuantType.QInt8,
+                        calibrate_method=CalibrationMethod.MinMax)
+        return out.read_bytes()
