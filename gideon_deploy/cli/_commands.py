@@ -7,6 +7,7 @@ import click
 
 MODULES = [
     "zoo",
+    "fold",
 ]
 
 

@@ -20,6 +20,7 @@ from typing import Callable, Iterable
 
 from ..errors import BadInputError
 from ..ir import Graph
+from ._fold_file import FoldReport, fold_file
 from ._rewrite import rewrite
 from .canonicalize import canonicalize
 from .eliminate_identity import eliminate_identity
@@ -45,7 +46,7 @@ PASSES: list[Pass] = [
 
 PASS_NAMES = [p.__name__ for p in PASSES]
 
-__all__ = ["PASSES", "PASS_NAMES", "Pass", "fold_model", "rewrite", "run_passes"] + PASS_NAMES
+__all__ = ["FoldReport", "PASSES", "PASS_NAMES", "Pass", "fold_file", "fold_model", "rewrite", "run_passes"] + PASS_NAMES
 
 
 def run_passes(graph: Graph, skip: Iterable[str] = (), dump_dir: str | Path | None = None,

@@ -1,0 +1,110 @@
+"""The `fold` job on files: ONNX in, passes, folded-affine ONNX out, checked in onnxruntime.
+
+The check runs the original model and the folded one on the same seeded
+uniform [0, 1) inputs and requires, for every output, max |folded - original|
+<= TOLERANCE * (max - min of the original output). The output file is written
+to a temporary file next to the target and renamed into place, so a failure
+never leaves a half-written model behind.
+"""
+from __future__ import annotations
+
+import collections
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import numpy as np
+import onnx
+
+from ..errors import BadInputError, VerificationMismatchError
+from ..frontend import export_onnx, load_proto, read_model, run_float
+from ..ir import Graph
+
+TOLERANCE = 1e-4  # of each output's range
+CHECK_SEED = 0
+
+
+@dataclass
+class FoldReport:
+    """What `fold` did: node counts per ONNX op type and the measured error per output."""
+
+    output: str
+    nodes_before: dict[str, int]
+    nodes_after: dict[str, int]
+    ir_ops_after: dict[str, int]
+    fused_clamps: int
+    errors: dict[str, tuple[float, float]] = field(default_factory=dict)  # output -> (max abs error, range)
+
+
+def count_nodes(model: onnx.ModelProto) -> dict[str, int]:
+    return dict(sorted(collections.Counter(n.op_type for n in model.graph.node).items()))
+
+
+def fold_file(model_path: str | Path, output_path: str | Path, input_shapes: Mapping[str, tuple] | None = None,
+              skip: Iterable[str] = (), dump_dir: str | Path | None = None, check: bool = True) -> FoldReport:
+    """Fold ``model_path`` and write the folded-affine ONNX to ``output_path``; see the module docstring."""
+    from . import fold_model  # the ordered pass list lives in the package
+
+    output_path = Path(output_path)
+    if not output_path.parent.is_dir():
+        raise BadInputError(f"{output_path}: the output directory {output_path.parent} does not exist")
+    original = read_model(model_path)
+    graph = load_proto(original, input_shapes, source=str(model_path))
+    folded = fold_model(graph, skip=skip, dump_dir=dump_dir)
+    model = export_onnx(folded)
+    onnx.checker.check_model(model)
+    report = FoldReport(str(output_path), count_nodes(original), count_nodes(model),
+                        dict(sorted(collections.Counter(op.kind for op in folded.ops).items())),
+                        sum(1 for op in folded.ops if op.attrs.get("clamp") is not None))
+    if check:
+        report.errors = compare_outputs(original, graph, folded)
+    write_atomically(output_path, model.SerializeToString())
+    return report
+
+
+def random_inputs(graph: Graph, seed: int = CHECK_SEED) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return {name: rng.random(graph.tensor(name).shape).astype(graph.tensor(name).dtype) for name in graph.inputs}
+
+
+def compare_outputs(original: onnx.ModelProto, graph: Graph, folded: Graph) -> dict[str, tuple[float, float]]:
+    """Max error and range per output of ``folded`` against the original model in onnxruntime."""
+    import onnxruntime as ort
+
+    feeds = random_inputs(graph)
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads, opts.log_severity_level = 1, 3
+    session = ort.InferenceSession(original.SerializeToString(), opts, providers=["CPUExecutionProvider"])
+    names = [o.name for o in session.get_outputs()]
+    reference = dict(zip(names, session.run(names, feeds)))
+    got = run_float(folded, feeds)
+    errors: dict[str, tuple[float, float]] = {}
+    bad = []
+    for name in folded.outputs:
+        ref = reference[name].astype(np.float64)
+        err = float(np.max(np.abs(got[name].astype(np.float64) - ref))) if ref.size else 0.0
+        span = float(ref.max() - ref.min()) if ref.size else 0.0
+        errors[name] = (err, span)
+        if err > TOLERANCE * span:
+            bad.append(f"{name}: max error {err:.3g} > {TOLERANCE:g} x range {span:.3g}")
+    if bad:
+        raise VerificationMismatchError("the folded model differs from the original in onnxruntime: "
+                                        + "; ".join(bad) + " (rerun with --skip-pass NAME to find the pass)")
+    return errors
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory and a rename."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
