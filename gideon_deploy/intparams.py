@@ -1,0 +1,365 @@
+"""Integer-only op parameters: the contract between quantization, the int8 interpreter and C.
+
+The quantized graph (what quant/ produces and ``derive_params`` reads)
+----------------------------------------------------------------------
+- The same ops as the folded float IR (see ir.py): ONNX kinds with explicit
+  attrs, ``clamp=(lo, hi)`` for a fused activation, ``Affine`` and ``L2Norm``.
+- Every activation tensor (graph inputs and op outputs) has
+  ``quant=QuantInfo(scale shape (), zero_point shape (), axis=None,
+  dtype='int8'|'uint8')`` and ``tensor.dtype == quant.dtype``.
+- Conv / ConvTranspose / Gemm / MatMul weights: constant int8 data, symmetric
+  per output channel in [-127, 127]; QuantInfo axis = the output-channel axis
+  (Conv 0, ConvTranspose 1, Gemm 0 with transB=1 else 1, MatMul 1), zp 0.
+  Biases: int32 data, scale s_in * s_w per channel, zp 0 (the interpreter takes
+  the int32 values as they are).
+- Affine scale/bias, PRelu slopes, and constant operands of Add/Sub/Mul/Div
+  stay float32 constants (no quant): ``derive_params`` quantizes them here.
+  A per-channel (along axis 1) or scalar constant turns the op into a
+  depthwise 1x1 ``ConvParams`` (per channel: weight int8 w_c, int32 bias);
+  any other constant shape is quantized per tensor (int8 symmetric) and the op
+  runs as a binary kernel. A constant operand that already has ``quant`` and
+  int8/uint8 data is used as given.
+- A fused ``clamp=(lo, hi)`` becomes integer bounds on the output:
+  ``activation_min = sat(round_half_even(lo / s_out) + zp_out)`` (``-inf`` ->
+  the storage minimum), likewise ``activation_max``.
+
+Arithmetic (all integer at run time; see fixedpoint.py for ``requantize``)
+-----------------------------------------------------------------------
+- conv / depthwise / grouped / transpose / fully connected / Affine:
+  ``acc = bias[c] + sum w * (x + input_offset)`` (int32; padding contributes
+  nothing because padded x equals the zero point), then
+  ``y = clamp(requantize(acc, output_multiplier[c], output_shift[c]) +
+  output_offset, activation_min, activation_max)`` with
+  M_c = s_in * s_w[c] / s_out. ``derive_params`` proves the worst-case
+  accumulator fits int32 (sum |w| * 255 + |bias|).
+- add / sub (TFLite): ``a_i = requantize((x_i + input_i_offset) << left_shift,
+  input_i_multiplier, input_i_shift)``, ``raw = a_1 +/- a_2``, ``y =
+  clamp(requantize(raw, output_multiplier, output_shift) + output_offset)``;
+  left_shift = 20, M_i = s_i / (2 max(s_1, s_2)), M_out = 2 max(s_1, s_2) /
+  (2^20 s_out).
+- mul: ``acc = (x_1 + input1_offset) * (x_2 + input2_offset)``, M = s_1 s_2 / s_out.
+- requant (concat inputs, pass-through ops, max pool): ``y = clamp(
+  requantize(x + input_offset, multiplier, shift) + output_offset)``,
+  M = s_in / s_out; ``identity`` when scales and zero points are equal (a copy).
+- average pool: ``acc = sum (x + input_offset)`` over the window's real
+  elements, ``y = requantize(acc, count_multiplier[n], count_shift[n]) + ...``
+  with n the divisor (window size, or real elements when count_include_pad=0),
+  M_n = s_in / (n s_out): one rounding.
+- resize linear: per axis ``index0, index1`` and ``weight1`` in Q10 (weight0 =
+  1024 - weight1), computed in Python from the ONNX coordinate transform;
+  ``acc = sum_{a,b} (x[a,b] + input_offset) wy_a wx_b`` (done separably, exact),
+  M = s_in / (s_out 2^20). Nearest: source indices computed in Python.
+- unary non-linear ops (Sigmoid, Tanh, HardSigmoid, HardSwish, LeakyRelu,
+  PRelu, Relu, Clip, Elu, Abs, Neg, Exp, Erf, Softplus): a 256-entry table
+  ``table[x - qmin_in]`` computed once in float64 Python as
+  ``sat(round_half_even(f(s_in (x - zp_in)) / s_out) + zp_out)`` clamped to the
+  activation bounds; PRelu with per-channel slopes has one table per channel.
+- softmax: ``d = max - x`` in [0, 255]; ``e = exp_table[d] =
+  round(exp(-s_in d) 2^exp_bits)`` (int32, exp_bits chosen so N 2^exp_bits <
+  2^31); ``sum = sum e`` (int32); ``y = output_offset + floor((e *
+  inv_output_scale + sum 2^15) / (sum 2^16))`` (int64, i.e. round half up)
+  with inv_output_scale = round(2^16 / s_out); then clamp.
+- L2 normalisation: ``v = x + input_offset``, ``ss = sum v^2`` (int32),
+  ``r = max(isqrt(ss << 32), min_norm)`` (exact floor square root on int64,
+  min_norm = max(1, round(eps / s_in 2^16))), ``y = output_offset +
+  round_half_away(v * inv_output_scale / r)`` (int64), clamp.
+
+Every params dataclass below is frozen; field names are the C struct field
+names. Arrays are numpy int32 (multipliers, shifts, biases, tables of int32)
+or int8/uint8 (weights, lookup tables); everything else is a Python int/bool.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import BadInputError, UnsupportedModelError
+from .ir import Graph, Op, QuantInfo
+
+LEFT_SHIFT_ADD = 20
+RESIZE_WEIGHT_BITS = 10
+INV_SCALE_BITS = 16
+L2_NORM_FRAC_BITS = 16
+
+
+@dataclass(frozen=True, eq=False)
+class RequantParams:
+    """y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset)."""
+
+    input_offset: int
+    output_offset: int
+    multiplier: int
+    shift: int
+    activation_min: int
+    activation_max: int
+    identity: bool
+
+
+@dataclass(frozen=True, eq=False)
+class ConvParams:
+    """Conv, depthwise, grouped and transposed conv, fully connected, Affine.
+
+    kind: 'conv' | 'depthwise' | 'conv_transpose' | 'fully_connected'.
+    weights (ONNX layout, int8): conv/depthwise (C_out, C_in/groups, kH, kW);
+    conv_transpose (C_in, C_out/groups, kH, kW); fully_connected (N, K).
+    pad_* are ONNX pads [top, left, bottom, right]; output_pad_* only for
+    conv_transpose. depth_multiplier = C_out / C_in for depthwise.
+    """
+
+    kind: str
+    input_offset: int
+    output_offset: int
+    output_multiplier: np.ndarray
+    output_shift: np.ndarray
+    activation_min: int
+    activation_max: int
+    weights: np.ndarray
+    bias: np.ndarray
+    stride_h: int = 1
+    stride_w: int = 1
+    dilation_h: int = 1
+    dilation_w: int = 1
+    pad_top: int = 0
+    pad_left: int = 0
+    pad_bottom: int = 0
+    pad_right: int = 0
+    groups: int = 1
+    depth_multiplier: int = 1
+    output_pad_h: int = 0
+    output_pad_w: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class AddParams:
+    """Add (subtract=False) or Sub (subtract=True), TFLite rescaling; inputN_const = int8 constant operand."""
+
+    subtract: bool
+    left_shift: int
+    input1_offset: int
+    input1_multiplier: int
+    input1_shift: int
+    input2_offset: int
+    input2_multiplier: int
+    input2_shift: int
+    output_offset: int
+    output_multiplier: int
+    output_shift: int
+    activation_min: int
+    activation_max: int
+    input1_const: np.ndarray | None = None
+    input2_const: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class MulParams:
+    """Elementwise Mul of two int8 operands (broadcasting), one multiplier."""
+
+    input1_offset: int
+    input2_offset: int
+    output_offset: int
+    output_multiplier: int
+    output_shift: int
+    activation_min: int
+    activation_max: int
+    input1_const: np.ndarray | None = None
+    input2_const: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ConcatParams:
+    """Concat along axis; inputs[i] requantizes input i to the output's scale."""
+
+    axis: int
+    inputs: tuple[RequantParams, ...]
+    input_consts: tuple[np.ndarray | None, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class MoveParams:
+    """Data movement (no arithmetic beyond the requant).
+
+    kind: 'reshape' (output_shape) | 'transpose' (perm) | 'depth_to_space' /
+    'space_to_depth' (blocksize, mode 'DCR'|'CRD') | 'pad' (pads in ONNX order
+    [x1_begin.., x1_end..], pad_mode 'constant'|'reflect'|'edge', pad_value in
+    the input's integer domain) | 'slice' (starts, ends, steps per axis of the
+    input, normalised: 0 <= start, end may be -1 for a negative step) |
+    'gather' (axis, indices) | 'split' (axis, split sizes; one requant per output).
+    """
+
+    kind: str
+    requant: tuple[RequantParams, ...]
+    output_shape: tuple[int, ...] = ()
+    perm: tuple[int, ...] = ()
+    blocksize: int = 0
+    mode: str = ""
+    pads: tuple[int, ...] = ()
+    pad_mode: str = "constant"
+    pad_value: int = 0
+    starts: tuple[int, ...] = ()
+    ends: tuple[int, ...] = ()
+    steps: tuple[int, ...] = ()
+    axis: int = 0
+    indices: np.ndarray | None = None
+    split: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class PoolParams:
+    """MaxPool (kind 'max', then requant) or AveragePool ('average', count tables)."""
+
+    kind: str
+    kernel_h: int
+    kernel_w: int
+    stride_h: int
+    stride_w: int
+    dilation_h: int
+    dilation_w: int
+    pad_top: int
+    pad_left: int
+    pad_bottom: int
+    pad_right: int
+    count_include_pad: bool
+    input_offset: int
+    output_offset: int
+    activation_min: int
+    activation_max: int
+    requant: RequantParams | None = None
+    count_multiplier: np.ndarray | None = None
+    count_shift: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class GlobalPoolParams:
+    """GlobalAveragePool ('average': sum over H*W then one requantize) or GlobalMaxPool ('max')."""
+
+    kind: str
+    count: int
+    input_offset: int
+    output_offset: int
+    multiplier: int
+    shift: int
+    activation_min: int
+    activation_max: int
+
+
+@dataclass(frozen=True, eq=False)
+class ResizeParams:
+    """Resize of H and W. mode 'nearest': index_h/index_w; 'linear': index0/1 and Q10 weight1 per axis."""
+
+    mode: str
+    input_offset: int
+    output_offset: int
+    multiplier: int
+    shift: int
+    activation_min: int
+    activation_max: int
+    weight_bits: int
+    index0_h: np.ndarray
+    index1_h: np.ndarray
+    weight1_h: np.ndarray
+    index0_w: np.ndarray
+    index1_w: np.ndarray
+    weight1_w: np.ndarray
+    requant: RequantParams | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class LutParams:
+    """y = table[x + table_offset] (table (256,)), or table[c, x + table_offset] with channel_axis=1."""
+
+    table: np.ndarray
+    table_offset: int
+    channel_axis: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class SoftmaxParams:
+    axis: int
+    exp_table: np.ndarray
+    exp_bits: int
+    inv_output_scale: int
+    inv_scale_bits: int
+    output_offset: int
+    activation_min: int
+    activation_max: int
+
+
+@dataclass(frozen=True, eq=False)
+class L2NormParams:
+    axis: int
+    input_offset: int
+    min_norm: int
+    norm_frac_bits: int
+    inv_output_scale: int
+    inv_scale_bits: int
+    output_offset: int
+    activation_min: int
+    activation_max: int
+
+
+PARAM_TYPES = (RequantParams, ConvParams, AddParams, MulParams, ConcatParams, MoveParams,
+               PoolParams, GlobalPoolParams, ResizeParams, LutParams, SoftmaxParams, L2NormParams)
+
+
+def qrange(dtype: str) -> tuple[int, int]:
+    """The integer range of a quantized storage type."""
+    if dtype == "int8":
+        return -128, 127
+    if dtype == "uint8":
+        return 0, 255
+    raise UnsupportedModelError(f"quantized storage type {dtype!r} is not supported (int8 or uint8)")
+
+
+def activation_quant(graph: Graph, name: str) -> QuantInfo:
+    """The per-tensor QuantInfo of an activation; BadInputError when it is missing or per-channel."""
+    t = graph.tensor(name)
+    q = t.quant
+    if q is None:
+        raise BadInputError(f"tensor {name!r} has no quantization parameters: quantize the model first")
+    if q.per_channel or np.size(q.scale) != 1:
+        raise UnsupportedModelError(f"activation {name!r} is quantized per channel; "
+                                    "activations must be per tensor")
+    qrange(q.dtype)
+    if float(np.asarray(q.scale).reshape(())) <= 0:
+        raise BadInputError(f"tensor {name!r} has a non-positive scale {q.scale}")
+    return q
+
+
+def scale_of(q: QuantInfo) -> float:
+    return float(np.asarray(q.scale, dtype=np.float64).reshape(()))
+
+
+def zp_of(q: QuantInfo) -> int:
+    return int(np.asarray(q.zero_point).reshape(()))
+
+
+def quantize_value(value: float, q: QuantInfo) -> int:
+    """round_half_even(value / s) + zp, saturated to the storage range (infinities saturate)."""
+    lo, hi = qrange(q.dtype)
+    if value == float("inf"):
+        return hi
+    if value == float("-inf"):
+        return lo
+    return int(np.clip(np.rint(value / scale_of(q)) + zp_of(q), lo, hi))
+
+
+def activation_bounds(op: Op, q: QuantInfo) -> tuple[int, int]:
+    """Integer clamp bounds of an op's output: its fused clamp, within the storage range."""
+    lo, hi = qrange(q.dtype)
+    clamp = op.attrs.get("clamp")
+    if clamp is None:
+        return lo, hi
+    a, b = quantize_value(float(clamp[0]), q), quantize_value(float(clamp[1]), q)
+    if a > b:
+        raise BadInputError(f"op {op.name!r}: clamp {clamp} is empty after quantization")
+    return a, b
+
+
+def derive_params(qgraph: Graph) -> dict[str, Any]:
+    """Integer-only params for every op of a quantized graph, keyed by op name (sorted)."""
+    from ._intparams_derive import derive_op
+
+    result = {op.name: derive_op(qgraph, op) for op in qgraph.ops}
+    return {k: result[k] for k in sorted(result)}
