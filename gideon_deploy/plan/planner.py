@@ -1,0 +1,263 @@
+"""Plan a graph on a target: order, tiling, placement of activations and weights.
+
+1. Steps: one per op (untiled), or one per tiled segment plus the other ops.
+2. Order: the lowest-peak order (order.py), reported against the model's own.
+3. Placement: activation buffers into the target's activation pools, on chip
+   first (pool priority), spill pools (PSRAM) only for what does not fit.
+4. Tiling (``tile="auto"``): only when the untiled lower bound exceeds the
+   on-chip activation room. The segment alive at the peak step is tiled with
+   more and more bands (2, 3, 4, 6, ...) until the schedule fits or nothing
+   tiled is at the peak any more. ``tile="on"`` tiles every region with the
+   band count that gives the least memory; ``tile="off"`` never tiles.
+5. Weights: policy ``sram-if-room`` puts the largest weights that fit into the
+   room on chip above the activations, the rest into the first other weights
+   pool (flash); policy ``flash`` sends all weights there.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import BadInputError
+from ..ir import Graph
+from ..target import Target, format_size
+from .liveness import compute_lifetimes, find_views, op_steps
+from .memory import align_up, assign_pools, check_no_overlap, lower_bound
+from .order import choose_order
+from .tiling import band_candidates, find_regions, plan_segment, segment_sizes
+from .types import Lifetime, Placement, Plan, PoolUsage, Segment, Step
+
+TILE_MODES = ("auto", "off", "on")
+SHAPE_INPUT_OPS = ("Reshape", "Resize", "Slice", "Pad", "Expand", "Tile", "Squeeze", "Unsqueeze",
+                   "Transpose", "Cast", "Shape", "ConstantOfShape", "Range", "Split", "Gather", "Clip")
+
+
+def weight_tensors(graph: Graph) -> dict[str, int]:
+    """Constant tensors stored on the target (weights, biases, tables), with their bytes."""
+    out: dict[str, int] = {}
+    for op in graph.ops:
+        for i, name in enumerate(op.inputs):
+            t = graph.tensors.get(name) if name else None
+            if t is None or not t.is_const or t.dtype in ("int64", "bool"):
+                continue
+            if op.kind in SHAPE_INPUT_OPS and i > 0:
+                continue
+            out[name] = t.nbytes
+    return out
+
+
+class _Schedule:
+    """Steps, buffer sizes and the chosen order for one tiling decision."""
+
+    def __init__(self, graph: Graph, segments: Sequence[Segment], align: int, beam: int | None):
+        self.graph, self.segments = graph, tuple(segments)
+        self.root = find_views(graph)
+        steps = _steps_with_segments(graph, segments)
+        self.sizes = {b: align_up(graph.tensors[b].nbytes, align) for b in set(self.root.values())}
+        for seg in segments:
+            for b, s in segment_sizes(seg).items():
+                self.sizes[b] = align_up(s, align)
+            for t in seg.rows:
+                self.sizes.pop(t, None)
+        result, self.given_peak = choose_order(steps, self.root, self.sizes, graph.inputs, graph.outputs, beam)
+        self.steps = [steps[i] for i in result.order]
+        self.exact = result.exact
+        self.lifetimes = compute_lifetimes(self.steps, self.root, graph.inputs, graph.outputs)
+        self.sizes = {b: s for b, s in self.sizes.items() if b in self.lifetimes}
+        self.peak = lower_bound(self.sizes, self.lifetimes)
+
+    def live_at_peak(self) -> tuple[int, set[str]]:
+        best, step = -1, 0
+        for k in range(len(self.steps)):
+            live = sum(s for b, s in self.sizes.items() if self.lifetimes[b].start <= k <= self.lifetimes[b].end)
+            if live > best:
+                best, step = live, k
+        return step, {b for b in self.sizes if self.lifetimes[b].start <= step <= self.lifetimes[b].end}
+
+
+def _steps_with_segments(graph: Graph, segments: Sequence[Segment]) -> list[Step]:
+    in_seg = {o: seg for seg in segments for o in seg.ops}
+    steps, emitted = [], set()
+    for step in op_steps(graph):
+        seg = in_seg.get(step.ops[0])
+        if seg is None:
+            steps.append(step)
+        elif seg.name not in emitted:
+            emitted.add(seg.name)
+            steps.append(Step(name=seg.name, ops=seg.ops, reads=seg.inputs, writes=seg.outputs,
+                              scratch=tuple(sorted(segment_sizes(seg)))))
+    return _topological(steps)
+
+
+def _topological(steps: list[Step]) -> list[Step]:
+    """A topological order of the steps, as close to the given one as the dependencies allow."""
+    writer = {t: i for i, s in enumerate(steps) for t in s.writes}
+    deps = [{writer[t] for t in s.reads if t in writer and writer[t] != i} for i, s in enumerate(steps)]
+    done, out = set(), []
+    while len(out) < len(steps):
+        for i, s in enumerate(steps):
+            if i not in done and deps[i] <= done:
+                done.add(i)
+                out.append(s)
+                break
+    return out
+
+
+def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | None = None,
+               weights_policy: str | None = None) -> Plan:
+    """The memory plan of a (quantized) graph on ``target``."""
+    if tile not in TILE_MODES:
+        raise BadInputError(f"--tile {tile!r}: choose one of {list(TILE_MODES)}")
+    pools = target.activation_pools()
+    primary = pools[0]
+    room = target.onchip_activation_bytes()
+    untiled = _Schedule(graph, (), primary.alignment, beam)
+    schedule = untiled
+    if tile == "on":
+        schedule = _tile_everything(graph, primary.alignment, beam)
+    elif tile == "auto" and untiled.peak > primary.size:
+        schedule = _tile_until_fits(graph, untiled, primary.size, primary.alignment, beam)
+    return _finish(graph, target, schedule, untiled, tile, room, weights_policy or target.weights_policy)
+
+
+def _tile_everything(graph: Graph, align: int, beam: int | None) -> _Schedule:
+    segments = []
+    for k, ops in enumerate(find_regions(graph)):
+        best = None
+        for n in band_candidates(graph, ops):
+            seg = plan_segment(graph, ops, n, f"segment{k}")
+            if best is None or seg.line_buffer_bytes() < best.line_buffer_bytes():
+                best = seg
+        segments.append(best)
+    return _Schedule(graph, segments, align, beam)
+
+
+def _tile_until_fits(graph: Graph, untiled: _Schedule, capacity: int, align: int,
+                     beam: int | None) -> _Schedule:
+    regions = {f"segment{k}": ops for k, ops in enumerate(find_regions(graph))}
+    owner = {graph.op(o).outputs[0]: name for name, ops in regions.items() for o in ops}
+    bands: dict[str, int] = {}
+    best = current = untiled
+    for _ in range(64):
+        if best.peak <= capacity:
+            break
+        name = _region_at(current, owner)
+        if name is None:
+            break
+        options = [n for n in band_candidates(graph, regions[name]) if n > bands.get(name, 1)]
+        if not options:
+            break
+        bands[name] = options[0]
+        segments = [plan_segment(graph, regions[r], n, r) for r, n in sorted(bands.items())]
+        current = _Schedule(graph, segments, align, beam)
+        if current.peak < best.peak:
+            best = current
+    return best
+
+
+def _region_at(schedule: _Schedule, owner: dict[str, str]) -> str | None:
+    """The region running at the peak step, else the one owning most bytes live there."""
+    step, live = schedule.live_at_peak()
+    running = schedule.steps[step].name
+    if running in set(owner.values()):
+        return running
+    share: dict[str, int] = {}
+    for b in live:
+        name = owner.get(b.split("@rows")[0])
+        if name is not None:
+            share[name] = share.get(name, 0) + schedule.sizes[b]
+    op_owner = owner.get(schedule.graph.op(schedule.steps[step].ops[0]).outputs[0])
+    if op_owner is not None:
+        share[op_owner] = share.get(op_owner, 0) + (1 << 40)
+    return max(share, key=lambda n: (share[n], n)) if share else None
+
+
+def _finish(graph: Graph, target: Target, s: _Schedule, untiled: _Schedule, tile: str, room: int,
+            weights_policy: str) -> Plan:
+    pools = target.activation_pools()
+    chain = [(p.name, p.size, p.alignment) for p in pools]
+    where = assign_pools(s.sizes, s.lifetimes, chain)
+    usage, placements, warnings = {}, {}, []
+    by_pool: dict[str, dict[str, int]] = {}
+    for b, (pool, offset) in where.items():
+        by_pool.setdefault(pool, {})[b] = align_up(s.sizes[b], target.pools[pool].alignment)
+    sizes = {}
+    for pool, members in by_pool.items():
+        offsets = {b: where[b][1] for b in members}
+        check_no_overlap(members, s.lifetimes, offsets, target.pools[pool].size, target.pools[pool].alignment, pool)
+        sizes.update(members)
+    for b, (pool, offset) in where.items():
+        placements[b] = Placement(pool, offset, sizes[b])
+    for t, r in s.root.items():
+        if t != r and r in where:
+            placements[t] = Placement(where[r][0], where[r][1], graph.tensors[t].nbytes, alias_of=r)
+    lifetimes = dict(s.lifetimes)
+    for t, r in s.root.items():
+        if t != r and r in lifetimes:
+            lifetimes[t] = lifetimes[r]
+    high = {p: max((where[b][1] + sizes[b] for b in members), default=0) for p, members in by_pool.items()}
+    weights, wbytes = _place_weights(graph, target, high, weights_policy)
+    spilled = sum(sizes[b] for b, (p, _) in where.items() if target.pools[p].spill)
+    for p in target.pools.values():
+        members = by_pool.get(p.name, {})
+        act = high.get(p.name, 0)
+        usage[p.name] = PoolUsage(name=p.name, size_bytes=p.size, used_bytes=act + wbytes.get(p.name, 0),
+                                  activations_bytes=act,
+                                  lower_bound_bytes=lower_bound(members, s.lifetimes) if members else 0,
+                                  weights_bytes=wbytes.get(p.name, 0), on_chip=p.on_chip, spill=p.spill)
+    if spilled:
+        warnings.append(f"SPILL: {format_size(spilled)} of activations do not fit on chip "
+                        f"({format_size(room)} of on-chip activation pools) and go to external PSRAM "
+                        f"({', '.join(sorted({where[b][0] for b in where if target.pools[where[b][0]].spill}))}): "
+                        "expect a large slow-down; try --tile auto or a smaller input")
+    order = tuple(o for step in s.steps for o in step.ops)
+    return Plan(graph_name=graph.name, target_name=target.name, steps=tuple(s.steps), order=order,
+                order_exact=s.exact, onnx_order_peak_bytes=untiled.given_peak, buffer_sizes=sizes,
+                lifetimes=lifetimes, placements=placements, weights=weights, pools=usage,
+                segments=s.segments, activations_peak_bytes=sum(high.values()),
+                lower_bound_bytes=lower_bound(sizes, s.lifetimes), untiled_lower_bound_bytes=untiled.peak,
+                weights_bytes=sum(p.size for p in weights.values()), spilled_bytes=spilled, tile_mode=tile,
+                warnings=tuple(warnings),
+                notes={"order_peak_bytes": s.peak, "onnx_order_peak_bytes": untiled.given_peak,
+                       "untiled_order_peak_bytes": untiled.peak, "weights_policy": weights_policy})
+
+
+def _place_weights(graph: Graph, target: Target, high: dict[str, int],
+                   policy: str) -> tuple[dict[str, Placement], dict[str, int]]:
+    weights = weight_tensors(graph)
+    pools = target.weight_pools()
+    onchip = [p for p in pools if p.on_chip and not p.spill and p.npu_reachable] if policy == "sram-if-room" else []
+    offchip = [p for p in pools if not p.on_chip and p.read_only] or [p for p in pools if not p.on_chip]
+    if not offchip:
+        offchip = pools
+    cursor = {p.name: align_up(high.get(p.name, 0), p.alignment) for p in pools}
+    placed: dict[str, Placement] = {}
+    for name in sorted(weights, key=lambda n: (-weights[n], n)):
+        size = weights[name]
+        for p in onchip + offchip[:1]:
+            offset = align_up(cursor[p.name], p.alignment)
+            if offset + size <= p.size:
+                placed[name] = Placement(p.name, offset, size)
+                cursor[p.name] = offset + size
+                break
+        else:
+            raise BadInputError(f"weights do not fit the target's weight pools ({name!r}, {size} B)")
+    used: dict[str, int] = {}
+    for p in placed.values():
+        used[p.pool] = used.get(p.pool, 0) + p.size
+    return placed, used
+
+
+def plan_lifetime(plan: Plan, name: str) -> Lifetime:
+    return plan.lifetimes[name]
+
+
+def step_live_bytes(plan: Plan) -> list[int]:
+    """Activation bytes live during each step of the plan."""
+    delta = np.zeros(len(plan.steps) + 1, dtype=np.int64)
+    for b, s in plan.buffer_sizes.items():
+        life = plan.lifetimes[b]
+        delta[life.start] += s
+        delta[life.end + 1] -= s
+    return [int(x) for x in np.cumsum(delta)[:-1]]
