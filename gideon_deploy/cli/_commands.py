@@ -8,6 +8,8 @@ import click
 MODULES = [
     "zoo",
     "fold",
+    "eval",
+    "inspect",
 ]
 
 

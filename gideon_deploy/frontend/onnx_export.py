@@ -127,8 +127,11 @@ def _emit_resize(b: _Builder, op: Op, outputs: list[str]) -> None:
     a = op.attrs
     in_shape = b.graph.tensors[op.inputs[0]].shape
     scales = np.asarray(a["scales"], dtype=np.float32)
-    derived = [int(math.floor(np.float32(d) * s)) for d, s in zip(in_shape, scales)]
-    if derived == list(a["sizes"]):
+    # scales reproduce the computation exactly when float32 (onnxruntime) and float64 (onnx shape
+    # inference) both floor in * scale to the size; otherwise give sizes (scale = out / in)
+    f32 = [int(math.floor(np.float32(d) * s)) for d, s in zip(in_shape, scales)]
+    f64 = [int(math.floor(float(d) * float(s))) for d, s in zip(in_shape, scales)]
+    if f32 == f64 == list(a["sizes"]):
         extra = ["", b.const(f"{op.name}__scales", scales)]
     else:
         extra = ["", "", b.const(f"{op.name}__sizes", np.asarray(a["sizes"], dtype=np.int64))]
