@@ -6,6 +6,7 @@ import importlib
 import click
 
 MODULES = [
+    "plan",
     "zoo",
     "fold",
     "eval",

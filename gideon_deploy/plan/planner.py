@@ -112,13 +112,22 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
     pools = target.activation_pools()
     primary = pools[0]
     room = target.onchip_activation_bytes()
+    policy = weights_policy or target.weights_policy
     untiled = _Schedule(graph, (), primary.alignment, beam)
     schedule = untiled
     if tile == "on":
         schedule = _tile_everything(graph, primary.alignment, beam)
+        if schedule.peak >= untiled.peak:
+            schedule = untiled
     elif tile == "auto" and untiled.peak > primary.size:
-        schedule = _tile_until_fits(graph, untiled, primary.size, primary.alignment, beam)
-    return _finish(graph, target, schedule, untiled, tile, room, weights_policy or target.weights_policy)
+        # once tiling is needed, aim to leave the weights room on chip too (when they can fit at all)
+        wbytes = sum(weight_tensors(graph).values())
+        goals = [primary.size - wbytes] if policy == "sram-if-room" and wbytes < primary.size // 2 else []
+        for goal in goals + [primary.size]:
+            schedule = _tile_until_fits(graph, untiled, goal, primary.alignment, beam)
+            if schedule.peak <= goal:
+                break
+    return _finish(graph, target, schedule, untiled, tile, room, policy)
 
 
 def _tile_everything(graph: Graph, align: int, beam: int | None) -> _Schedule:

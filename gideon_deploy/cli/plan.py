@@ -1,0 +1,101 @@
+"""`gideon-deploy plan MODEL` (the memory plan) and `gideon-deploy check MODEL` (the budget gate)."""
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+
+import click
+
+from ..errors import BudgetExceededError, GideonError
+from ..plan.budget import check_budgets
+from ..plan.load import load_quantized
+from ..plan.planner import TILE_MODES, plan_graph
+from ..plan.report import format_report, plan_to_svg
+from ..plan.types import plan_to_json
+from ..target import load_target, parse_size
+from .options import input_shape_option, parse_input_shapes
+
+target_option = click.option("--target", "target_name", default="stm32n6", show_default=True,
+                             help="Target name (targets/NAME/target.toml) or path to a target .toml.")
+tile_option = click.option("--tile", type=click.Choice(TILE_MODES), default="auto", show_default=True,
+                           help="auto: tile only where the untiled plan does not fit on chip; on: always; off: never.")
+
+
+def _write_json(path: str, data: dict) -> None:
+    Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...]):
+    target = load_target(target_name)
+    qgraph, how = load_quantized(model, parse_input_shapes(input_shapes))
+    return target, qgraph, how, plan_graph(qgraph, target, tile=tile)
+
+
+@click.command("plan")
+@click.argument("model", type=click.Path(dir_okay=False))
+@target_option
+@tile_option
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the plan as JSON.")
+@click.option("--svg", "svg_path", type=click.Path(dir_okay=False), help="Write the memory-over-time picture.")
+@click.option("--tensors/--no-tensors", default=True, show_default=True, help="List every tensor's placement.")
+@input_shape_option
+def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, input_shapes) -> None:
+    """Plan MODEL's memory on the target: order, tiling, pools, offsets (float ONNX is quantized first)."""
+    target, qgraph, how, plan = _plan(model, target_name, tile, input_shapes)
+    click.echo(f"model {model} ({how}, {len(qgraph.ops)} ops)")
+    click.echo(format_report(plan, target, tensors=tensors), nl=False)
+    if json_path:
+        _write_json(json_path, plan_to_json(plan))
+        click.echo(f"wrote {json_path}")
+    if svg_path:
+        Path(svg_path).write_text(plan_to_svg(plan, target))
+        click.echo(f"wrote {svg_path}")
+
+
+@click.command("check")
+@click.argument("model", type=click.Path(dir_okay=False))
+@target_option
+@tile_option
+@click.option("--max-activations", metavar="SIZE", help="Limit on the activation peak, e.g. 1MiB or 700KB.")
+@click.option("--max-weights", metavar="SIZE", help="Limit on the weights, e.g. 1.5MiB.")
+@click.option("--max-latency-ms", type=float, metavar="MS", help="Limit on the estimated latency (latency model).")
+@click.option("--profile", default=None, help="Clock profile for the latency (default: the target's).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the verdict as JSON (for CI).")
+@input_shape_option
+def check_cmd(model, target_name, tile, max_activations, max_weights, max_latency_ms, profile, json_path,
+              input_shapes) -> None:
+    """Exit 0 when MODEL meets every given limit, else exit 5 with one line per violated limit."""
+    limits = {}
+    if max_activations is not None:
+        limits["activations"] = parse_size(max_activations, "--max-activations")
+    if max_weights is not None:
+        limits["weights"] = parse_size(max_weights, "--max-weights")
+    target, qgraph, _, plan = _plan(model, target_name, tile, input_shapes)
+    latency = None
+    if max_latency_ms is not None:
+        latency = _latency_ms(qgraph, plan, target, profile)
+        limits["latency_ms"] = max_latency_ms
+    verdict = check_budgets(plan, limits, latency)
+    if json_path:
+        _write_json(json_path, verdict)
+    for line in verdict["violations"]:
+        click.echo(line)
+    if verdict["violations"]:
+        raise BudgetExceededError(f"{len(verdict['violations'])} budget limit(s) exceeded for {model}")
+    click.echo(f"ok: {model} meets every limit ({', '.join(verdict['summary'])})")
+
+
+def _latency_ms(qgraph, plan, target, profile) -> float:
+    try:
+        cost = importlib.import_module("gideon_deploy.cost")
+        estimate = cost.estimate
+    except (ImportError, AttributeError):
+        raise GideonError("--max-latency-ms needs the latency model (gideon_deploy.cost.estimate), "
+                          "which this installation lacks") from None
+    return float(estimate(qgraph, plan, target, profile=profile or target.default_profile).latency_ms)
+
+
+def register(group: click.Group) -> None:
+    group.add_command(plan_cmd)
+    group.add_command(check_cmd)
