@@ -5,10 +5,14 @@ thread, all graph optimisations) and turns each image into a ``Frame``.
 ``ort_quantize(path, calib)`` is the reference third row: onnxruntime's
 ``quantize_static`` with QDQ format, per-channel int8 weights, int8
 activations and MinMax calibration over the calibration photos, preprocessed
-exactly as the evaluation images are (adapters.prepare_input).
+exactly as the evaluation images are (adapters.prepare_input), after
+onnxruntime's recommended ``quant_pre_process`` (shape inference and graph
+optimisation, which folds BatchNormalization into convolutions where it can).
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import tempfile
 from pathlib import Path
 
@@ -95,10 +99,23 @@ class OrtModel:
                      descriptor_map(self.layout, outs))
 
 
+@contextlib.contextmanager
+def _quiet_root_logger():
+    """onnxruntime.quantization logs advice to the root logger; keep it off the user's terminal."""
+    root = logging.getLogger()
+    level = root.level
+    root.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        root.setLevel(level)
+
+
 def ort_quantize(model: str | Path, calib: str | Path, input_shapes: dict | None = None) -> bytes:
     """onnxruntime quantize_static (QDQ, per-channel, int8, MinMax) -> the QDQ model's bytes."""
     from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, QuantFormat,
                                           QuantType, quantize_static)
+    from onnxruntime.quantization.shape_inference import quant_pre_process
 
     probe = OrtModel(model, input_shapes)
     files = iter(list_images(calib))
@@ -111,9 +128,10 @@ def ort_quantize(model: str | Path, calib: str | Path, input_shapes: dict | None
             return {probe.input_name: prepare_input(read_image(path), probe.channels, probe.size)}
 
     reader = Reader()
-    with tempfile.TemporaryDirectory(prefix="gideon-ort-int8-") as tmp:
-        out = Path(tmp) / "model_qdq.onnx"
-        quantize_static(str(model), str(out), reader, quant_format=QuantFormat.QDQ, per_channel=True,
+    with tempfile.TemporaryDirectory(prefix="gideon-ort-int8-") as tmp, _quiet_root_logger():
+        pre, out = Path(tmp) / "model_pre.onnx", Path(tmp) / "model_qdq.onnx"
+        quant_pre_process(str(model), str(pre))
+        quantize_static(str(pre), str(out), reader, quant_format=QuantFormat.QDQ, per_channel=True,
                         activation_type=QuantType.QInt8, weight_type=QuantType.QInt8,
                         calibrate_method=CalibrationMethod.MinMax)
         return out.read_bytes()

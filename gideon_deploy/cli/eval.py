@@ -1,0 +1,52 @@
+"""`gideon-deploy eval MODEL (--hpatches DIR | --pairs DIR | --synthetic IMAGES) [options]`."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from ..errors import BadInputError
+from .options import input_shape_option, parse_input_shapes
+
+
+@click.command("eval")
+@click.argument("model", type=click.Path(dir_okay=False))
+@click.option("--hpatches", type=click.Path(file_okay=False), help="HPatches sequences folder (i_*/v_*).")
+@click.option("--pairs", type=click.Path(file_okay=False), help="Folders of 1.png, k.png and H_1_k.")
+@click.option("--synthetic", type=click.Path(), help="Photos (a folder) for seeded synthetic pairs.")
+@click.option("--seed", default=0, show_default=True, help="Seed of the synthetic pairs.")
+@click.option("--int8", "int8", metavar="QDQ_OR_CALIB",
+              help="The int8 row: a QDQ .onnx, or a folder of calibration images to quantize with.")
+@click.option("--threshold", default="adaptive", show_default=True,
+              help="Detection threshold: 0.005, 0.1, 0.3 (or any in [0, 1]) or adaptive.")
+@click.option("--ort-int8", is_flag=True, help="Add onnxruntime's quantize_static (QDQ, per-channel MinMax) row.")
+@click.option("--calib", type=click.Path(file_okay=False),
+              help="Calibration photos for --ort-int8 (default: the --int8 folder, else ../shared/images/calib).")
+@click.option("--no-orb", is_flag=True, help="Leave out the ORB baseline row.")
+@click.option("--heatmap-output", help="Name of the detector output (default: detected).")
+@click.option("--desc-output", help="Name of the descriptor output (default: detected).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results as JSON.")
+@click.option("--per-pair", is_flag=True, help="Include every pair's figures in the JSON.")
+@input_shape_option
+def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, int8, threshold: str, ort_int8: bool,
+             calib, no_orb: bool, heatmap_output, desc_output, json_path, per_pair: bool,
+             input_shapes) -> None:
+    """The paper's HPatches table (Rep/Cor, illumination/viewpoint) for MODEL, float32 against int8."""
+    from ..eval.evaluate import evaluate, format_table, load_dataset
+
+    if not Path(model).is_file():
+        raise BadInputError(f"{model}: no such model file")
+    dataset = load_dataset(hpatches, pairs, synthetic, seed)
+    result = evaluate(model, dataset, int8=int8, threshold=threshold, ort_int8=ort_int8,
+                      orb=not no_orb, calib=calib, input_shapes=parse_input_shapes(input_shapes),
+                      heatmap_output=heatmap_output, desc_output=desc_output, details=per_pair,
+                      progress=lambda msg: click.echo(f"running {msg} ...", err=True))
+    click.echo(format_table(result))
+    if json_path:
+        Path(json_path).write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+        click.echo(f"wrote {json_path}")
+
+
+def register(group: click.Group) -> None:
+    group.add_command(eval_cmd)
