@@ -65,9 +65,9 @@ def load_proto(model: onnx.ModelProto, input_shapes: Mapping[str, tuple] | None 
     if g.sparse_initializer:
         raise UnsupportedModelError(f"{source}: sparse initializers are not supported")
     inputs = [vi for vi in g.input if vi.name not in tensors]
+    _check_shape_names(input_shapes or {}, inputs, source)
     for vi in inputs:
         tensors[vi.name] = _graph_input(vi, source, input_shapes or {})
-    _check_shape_names(input_shapes or {}, inputs, tensors, source)
     order = _topological_order(g, set(tensors), source)
     ops = _walk(order, opset, tensors, source)
     outputs = tuple(o.name for o in g.output)
@@ -156,7 +156,7 @@ def _dims_text(tt) -> str:
                            for d in tt.shape.dim) + "]"
 
 
-def _check_shape_names(input_shapes, inputs, tensors, source: str) -> None:
+def _check_shape_names(input_shapes, inputs, source: str) -> None:
     names = {vi.name for vi in inputs}
     for name in input_shapes:
         if name not in names:
@@ -259,6 +259,9 @@ def _unsupported_line(node, name, tensors, unknown, reason: str) -> str:
     shapes = []
     for i in node.input:
         t = tensors.get(i)
+        if not i:
+            shapes.append("-")
+            continue
         shapes.append("?" if t is None or i in unknown else "x".join(map(str, t.shape)) or "scalar")
     domain = f"{node.domain}." if node.domain else ""
     return f"{name}: {domain}{node.op_type} inputs [{', '.join(shapes)}]: {reason}"
