@@ -12,8 +12,8 @@ import numpy as np
 
 from .errors import BadInputError, UnsupportedModelError
 from .fixedpoint import INT32_MAX, quantize_multiplier, quantize_multiplier_array
-from .intparams import (LEFT_SHIFT_ADD, AddParams, ConvParams, MulParams, activation_bounds,
-                        activation_quant, qrange, scale_of, zp_of)
+from .intparams import (LEFT_SHIFT_ADD, AddParams, ConvParams, MinMaxParams, MulParams, activation_bounds,
+                        activation_quant, headroom, qrange, scale_of, shifted_multiplier, zp_of)
 from .ir import Graph, Op, QuantInfo
 
 
@@ -21,6 +21,7 @@ def derive_op(g: Graph, op: Op) -> Any:
     from . import _intparams_other as other
 
     handlers = {
+        "Max": derive_minmax, "Min": derive_minmax,
         "Conv": derive_conv, "ConvTranspose": derive_conv, "Gemm": derive_gemm, "MatMul": derive_gemm,
         "Affine": derive_affine, "Add": derive_binary, "Sub": derive_binary, "Mul": derive_binary,
         "Div": derive_binary,
@@ -170,14 +171,30 @@ def affine_params(op: Op, qi: QuantInfo, qo: QuantInfo, a: np.ndarray, b: np.nda
                       groups=int(a.size), depth_multiplier=1)
 
 
+def real_const(t) -> np.ndarray | None:
+    """The real value of a constant: float data as is, quantized integer data dequantized."""
+    if t.data is None:
+        return None
+    data = np.asarray(t.data)
+    if t.quant is None:
+        return data.astype(np.float64) if data.dtype.kind == "f" else None
+    scale = np.asarray(t.quant.scale, dtype=np.float64)
+    zp = np.asarray(t.quant.zero_point, dtype=np.float64)
+    if t.quant.axis is not None and scale.ndim == 1:
+        shape = [1] * data.ndim
+        shape[t.quant.axis % data.ndim] = -1
+        scale, zp = scale.reshape(shape), np.broadcast_to(zp, scale.shape).reshape(shape)
+    return (data.astype(np.float64) - zp) * scale
+
+
 def channel_vector(g: Graph, op: Op, name: str) -> np.ndarray | None:
-    """A float constant that is scalar or varies only along axis 1 of the op's output, as (C,)."""
-    t = g.tensor(name)
+    """A constant (float, or quantized and dequantized here) that is scalar or varies only
+    along axis 1 of the op's output, as a (C,) float64 vector; None otherwise."""
+    data = real_const(g.tensor(name))
     out_shape = g.tensor(op.outputs[0]).shape
-    if t.data is None or t.quant is not None or t.data.dtype.kind != "f" or len(out_shape) < 2:
+    if data is None or len(out_shape) < 2:
         return None
     c = out_shape[1]
-    data = np.asarray(t.data, dtype=np.float64)
     if data.size == 1:
         return np.full(c, float(data.reshape(())))
     full = (1,) * (len(out_shape) - data.ndim) + data.shape
@@ -186,12 +203,21 @@ def channel_vector(g: Graph, op: Op, name: str) -> np.ndarray | None:
     return data.reshape(c)
 
 
+def affine_vector(g: Graph, op: Op, name: str) -> np.ndarray | None:
+    """Affine's scale/bias: C values along axis 1 (any shape holding C values) or a scalar."""
+    data = real_const(g.tensor(name))
+    c = g.tensor(op.outputs[0]).shape[1]
+    if data is None or data.size not in (1, c):
+        return None
+    return np.broadcast_to(data.reshape(-1), (c,)).astype(np.float64)
+
+
 def derive_affine(g: Graph, op: Op) -> ConvParams:
     qi, qo = io_quant(g, op)
-    a = channel_vector(g, op, op.inputs[1])
-    b = channel_vector(g, op, op.inputs[2]) if len(op.inputs) > 2 and op.inputs[2] else None
+    a = affine_vector(g, op, op.inputs[1])
+    b = affine_vector(g, op, op.inputs[2]) if len(op.inputs) > 2 and op.inputs[2] else None
     if a is None:
-        raise BadInputError(f"op {op.name!r}: Affine scale {op.inputs[1]!r} must be a float per-channel constant")
+        raise BadInputError(f"op {op.name!r}: Affine scale {op.inputs[1]!r} must be a per-channel constant")
     if b is None:
         b = np.zeros_like(a)
     return affine_params(op, qi, qo, a, b)
@@ -212,11 +238,12 @@ def operand(g: Graph, op: Op, name: str) -> tuple[QuantInfo, np.ndarray | None]:
     t = g.tensor(name)
     if t.data is None:
         return activation_quant(g, name), None
-    if t.quant is not None and t.data.dtype in (np.int8, np.uint8):
+    if t.quant is not None and not t.quant.per_channel and t.data.dtype in (np.int8, np.uint8):
         return activation_quant(g, name), np.asarray(t.data)
-    if t.data.dtype.kind != "f":
+    real = real_const(t)
+    if real is None:
         raise BadInputError(f"op {op.name!r}: constant operand {name!r} must be float or quantized int8")
-    q, quant = quantize_const(t.data)
+    q, quant = quantize_const(real)
     return quant, q
 
 
@@ -235,8 +262,9 @@ def derive_binary(g: Graph, op: Op) -> Any:
     lo, hi = activation_bounds(op, qo)
     s1, s2, so = scale_of(q1), scale_of(q2), scale_of(qo)
     if op.kind == "Mul":
-        m, s = quantize_multiplier(s1 * s2 / so)
-        return MulParams(input1_offset=-zp_of(q1), input2_offset=-zp_of(q2), output_offset=zp_of(qo),
+        left = headroom(255 * 255)
+        m, s = shifted_multiplier(s1 * s2 / so, left)
+        return MulParams(left_shift=left, input1_offset=-zp_of(q1), input2_offset=-zp_of(q2), output_offset=zp_of(qo),
                          output_multiplier=m, output_shift=s, activation_min=lo, activation_max=hi,
                          input1_const=c1, input2_const=c2)
     twice_max = 2.0 * max(s1, s2)
@@ -248,6 +276,18 @@ def derive_binary(g: Graph, op: Op) -> Any:
                      input2_offset=-zp_of(q2), input2_multiplier=m2, input2_shift=sh2,
                      output_offset=zp_of(qo), output_multiplier=mo, output_shift=sho,
                      activation_min=lo, activation_max=hi, input1_const=c1, input2_const=c2)
+
+
+def derive_minmax(g: Graph, op: Op) -> MinMaxParams:
+    """Max/Min of two operands: both requantized to the output grid (monotone), then compared."""
+    from ._intparams_other import requant_params
+
+    if len(op.inputs) != 2:
+        raise UnsupportedModelError(f"op {op.name!r}: {op.kind} of {len(op.inputs)} operands (2 supported)")
+    qo = activation_quant(g, op.outputs[0])
+    (q1, c1), (q2, c2) = operand(g, op, op.inputs[0]), operand(g, op, op.inputs[1])
+    return MinMaxParams(is_max=op.kind == "Max", input1=requant_params(op, q1, qo),
+                        input2=requant_params(op, q2, qo), input1_const=c1, input2_const=c2)
 
 
 def lower_to_affine(g: Graph, op: Op, const_index: int) -> ConvParams | None:

@@ -15,7 +15,8 @@ from .fixedpoint import INT32_MAX, quantize_multiplier
 from .intparams import (INV_SCALE_BITS, L2_NORM_FRAC_BITS, RESIZE_WEIGHT_BITS, ConcatParams,
                         GlobalPoolParams, L2NormParams, LutParams, MoveParams, PoolParams,
                         RequantParams, ResizeParams, SoftmaxParams, activation_bounds,
-                        activation_quant, qrange, quantize_value, scale_of, zp_of)
+                        activation_quant, headroom, qrange, quantize_value, scale_of,
+                        shifted_multiplier, zp_of)
 from .ir import Graph, Op, QuantInfo
 from ._intparams_derive import io_quant, operand, pads4, pair
 
@@ -24,8 +25,9 @@ def requant_params(op: Op, qi: QuantInfo, qo: QuantInfo) -> RequantParams:
     lo, hi = activation_bounds(op, qo)
     same = (scale_of(qi) == scale_of(qo) and zp_of(qi) == zp_of(qo) and qi.dtype == qo.dtype
             and (lo, hi) == qrange(qo.dtype))
-    m, s = quantize_multiplier(scale_of(qi) / scale_of(qo))
-    return RequantParams(input_offset=-zp_of(qi), output_offset=zp_of(qo), multiplier=m, shift=s,
+    shift_in = headroom(255)
+    m, s = shifted_multiplier(scale_of(qi) / scale_of(qo), shift_in)
+    return RequantParams(input_offset=-zp_of(qi), left_shift=shift_in, output_offset=zp_of(qo), multiplier=m, shift=s,
                          activation_min=lo, activation_max=hi, identity=same)
 
 
@@ -47,6 +49,8 @@ def derive_move(g: Graph, op: Op) -> MoveParams:
     out_shape = tuple(g.tensor(op.outputs[0]).shape)
     if kind in ("Reshape", "Flatten", "Squeeze", "Unsqueeze", "Identity"):
         return MoveParams(kind="reshape", requant=rq, output_shape=out_shape)
+    if kind in ("Expand", "Tile"):
+        return MoveParams(kind="expand" if kind == "Expand" else "tile", requant=rq, output_shape=out_shape)
     if kind == "Transpose":
         rank = len(g.tensor(op.inputs[0]).shape)
         perm = tuple(int(p) for p in a.get("perm", range(rank - 1, -1, -1)))
@@ -161,12 +165,13 @@ def derive_pool(g: Graph, op: Op) -> PoolParams:
     if op.kind == "MaxPool":
         if len(op.outputs) > 1 and op.outputs[1]:
             raise UnsupportedModelError(f"op {op.name!r}: MaxPool with an Indices output")
-        return PoolParams(kind="max", requant=requant_params(op, qi, qo), **common)
+        return PoolParams(kind="max", left_shift=0, requant=requant_params(op, qi, qo), **common)
     if (dh, dw) != (1, 1):
         raise UnsupportedModelError(f"op {op.name!r}: AveragePool with dilations")
     ratio = scale_of(qi) / scale_of(qo)
-    pairs = [(0, 0)] + [quantize_multiplier(ratio / n) for n in range(1, kh * kw + 1)]
-    return PoolParams(kind="average", count_multiplier=np.array([p[0] for p in pairs], dtype=np.int32),
+    left = headroom(255 * kh * kw)
+    pairs = [(0, 0)] + [shifted_multiplier(ratio / n, left) for n in range(1, kh * kw + 1)]
+    return PoolParams(kind="average", left_shift=left, count_multiplier=np.array([p[0] for p in pairs], dtype=np.int32),
                       count_shift=np.array([p[1] for p in pairs], dtype=np.int32), **common)
 
 
@@ -177,9 +182,10 @@ def derive_global_pool(g: Graph, op: Op) -> GlobalPoolParams:
     if count * 255 > INT32_MAX:
         raise UnsupportedModelError(f"op {op.name!r}: {count} elements overflow the int32 sum")
     kind = "average" if op.kind == "GlobalAveragePool" else "max"
-    m, s = quantize_multiplier(scale_of(qi) / scale_of(qo) / (count if kind == "average" else 1))
+    left = headroom(255 * (count if kind == "average" else 1))
+    m, s = shifted_multiplier(scale_of(qi) / scale_of(qo) / (count if kind == "average" else 1), left)
     lo, hi = activation_bounds(op, qo)
-    return GlobalPoolParams(kind=kind, count=count, input_offset=-zp_of(qi), output_offset=zp_of(qo),
+    return GlobalPoolParams(kind=kind, count=count, left_shift=left, input_offset=-zp_of(qi), output_offset=zp_of(qo),
                             multiplier=m, shift=s, activation_min=lo, activation_max=hi)
 
 
@@ -249,7 +255,7 @@ def derive_resize(g: Graph, op: Op) -> ResizeParams:
         ih, iw = (nearest_index(c, nm, in_shape[i]) for c, i in zip(coords, (2, 3)))
         zeros_h, zeros_w = np.zeros_like(ih), np.zeros_like(iw)
         rq = requant_params(op, qi, qo)
-        return ResizeParams(mode="nearest", multiplier=rq.multiplier, shift=rq.shift, index0_h=ih,
+        return ResizeParams(mode="nearest", left_shift=rq.left_shift, multiplier=rq.multiplier, shift=rq.shift, index0_h=ih,
                             index1_h=ih, weight1_h=zeros_h, index0_w=iw, index1_w=iw, weight1_w=zeros_w,
                             requant=rq, **base)
     if mode != "linear":
@@ -258,8 +264,9 @@ def derive_resize(g: Graph, op: Op) -> ResizeParams:
         raise UnsupportedModelError(f"op {op.name!r}: antialiased downscaling Resize")
     h0, h1, wh = linear_axis(coords[0], in_shape[2])
     w0, w1, ww = linear_axis(coords[1], in_shape[3])
-    m, s = quantize_multiplier(scale_of(qi) / scale_of(qo) / float(1 << (2 * RESIZE_WEIGHT_BITS)))
-    return ResizeParams(mode="linear", multiplier=m, shift=s, index0_h=h0, index1_h=h1, weight1_h=wh,
+    left = headroom(255 << (2 * RESIZE_WEIGHT_BITS))
+    m, s = shifted_multiplier(scale_of(qi) / scale_of(qo) / float(1 << (2 * RESIZE_WEIGHT_BITS)), left)
+    return ResizeParams(mode="linear", left_shift=left, multiplier=m, shift=s, index0_h=h0, index1_h=h1, weight1_h=wh,
                         index0_w=w0, index1_w=w1, weight1_w=ww, **base)
 
 
@@ -306,7 +313,8 @@ def derive_lut(g: Graph, op: Op) -> LutParams:
         table = build_table(lambda x: np.clip(x, a_lo, a_hi), qi, qo, lo, hi)
         return LutParams(table=table, table_offset=offset)
     if op.kind == "PRelu":
-        slope = np.asarray(g.const(op.inputs[1]), dtype=np.float64)
+        from ._intparams_derive import real_const
+        slope = real_const(g.tensor(op.inputs[1]))
         if slope is None:
             raise UnsupportedModelError(f"op {op.name!r}: PRelu slope must be a constant")
         if slope.size == 1:
@@ -360,7 +368,7 @@ def derive_l2norm(g: Graph, op: Op) -> L2NormParams:
 
 HANDLERS: dict[str, Callable[[Graph, Op], Any]] = {
     **{k: derive_move for k in ("Reshape", "Flatten", "Squeeze", "Unsqueeze", "Transpose",
-                                "DepthToSpace", "SpaceToDepth", "Pad", "Slice", "Gather")},
+                                "DepthToSpace", "SpaceToDepth", "Pad", "Slice", "Gather", "Expand", "Tile")},
     "Split": derive_split, "Concat": derive_concat,
     "MaxPool": derive_pool, "AveragePool": derive_pool,
     "GlobalAveragePool": derive_global_pool, "GlobalMaxPool": derive_global_pool,

@@ -12,13 +12,15 @@ The quantized graph (what quant/ produces and ``derive_params`` reads)
   (Conv 0, ConvTranspose 1, Gemm 0 with transB=1 else 1, MatMul 1), zp 0.
   Biases: int32 data, scale s_in * s_w per channel, zp 0 (the interpreter takes
   the int32 values as they are).
-- Affine scale/bias, PRelu slopes, and constant operands of Add/Sub/Mul/Div
-  stay float32 constants (no quant): ``derive_params`` quantizes them here.
-  A per-channel (along axis 1) or scalar constant turns the op into a
-  depthwise 1x1 ``ConvParams`` (per channel: weight int8 w_c, int32 bias);
-  any other constant shape is quantized per tensor (int8 symmetric) and the op
-  runs as a binary kernel. A constant operand that already has ``quant`` and
-  int8/uint8 data is used as given.
+- Affine scale/bias, PRelu slopes, and constant operands of Add/Sub/Mul/Div/
+  Min/Max/Concat: either float32 constants (no quant) or int8/uint8 data with
+  a per-tensor QuantInfo (what quant/ produces). A per-channel (along axis 1)
+  or scalar Affine/Mul/Add/Sub/Div constant is taken at its real value (float
+  as is, quantized ones dequantized) and the op becomes a depthwise 1x1
+  ``ConvParams`` (per channel: int8 weight w_c = round(a_c / s_w_c), int32
+  bias); PRelu slopes become tables. Any other constant operand runs through
+  the binary kernel: a quantized one as given, a float one quantized here per
+  tensor (int8 symmetric, scale max|c| / 127).
 - A fused ``clamp=(lo, hi)`` becomes integer bounds on the output:
   ``activation_min = sat(round_half_even(lo / s_out) + zp_out)`` (``-inf`` ->
   the storage minimum), likewise ``activation_max``.
@@ -37,9 +39,17 @@ Arithmetic (all integer at run time; see fixedpoint.py for ``requantize``)
   clamp(requantize(raw, output_multiplier, output_shift) + output_offset)``;
   left_shift = 20, M_i = s_i / (2 max(s_1, s_2)), M_out = 2 max(s_1, s_2) /
   (2^20 s_out).
+- small accumulators get headroom: where an accumulator is at most A (a
+  requant input 255, a product 255^2, a pool sum 255 n), ``left_shift = 30 -
+  bit_length(A)`` and the multiplier is that of M / 2^left_shift; the kernel
+  computes ``requantize(acc << left_shift, multiplier, shift)``. Without it the
+  first rounding of the double rounding (SRDHM) would land on a coarse grid
+  when M is not small; with it the result is round(acc * M) except within
+  2^-20 LSB of a tie. Conv/FC accumulators are large and M small: no shift.
 - mul: ``acc = (x_1 + input1_offset) * (x_2 + input2_offset)``, M = s_1 s_2 / s_out.
+- min / max: both operands requantized to the output grid (as below), then compared.
 - requant (concat inputs, pass-through ops, max pool): ``y = clamp(
-  requantize(x + input_offset, multiplier, shift) + output_offset)``,
+  requantize((x + input_offset) << left_shift, multiplier, shift) + output_offset)``,
   M = s_in / s_out; ``identity`` when scales and zero points are equal (a copy).
 - average pool: ``acc = sum (x + input_offset)`` over the window's real
   elements, ``y = requantize(acc, count_multiplier[n], count_shift[n]) + ...``
@@ -76,6 +86,7 @@ from typing import Any
 import numpy as np
 
 from .errors import BadInputError, UnsupportedModelError
+from .fixedpoint import quantize_multiplier
 from .ir import Graph, Op, QuantInfo
 
 LEFT_SHIFT_ADD = 20
@@ -86,9 +97,10 @@ L2_NORM_FRAC_BITS = 16
 
 @dataclass(frozen=True, eq=False)
 class RequantParams:
-    """y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset)."""
+    """y = clamp(requantize((x + input_offset) << left_shift, multiplier, shift) + output_offset)."""
 
     input_offset: int
+    left_shift: int
     output_offset: int
     multiplier: int
     shift: int
@@ -154,8 +166,9 @@ class AddParams:
 
 @dataclass(frozen=True, eq=False)
 class MulParams:
-    """Elementwise Mul of two int8 operands (broadcasting), one multiplier."""
+    """Elementwise Mul of two int8 operands (broadcasting): requantize(acc << left_shift, ...)."""
 
+    left_shift: int
     input1_offset: int
     input2_offset: int
     output_offset: int
@@ -163,6 +176,17 @@ class MulParams:
     output_shift: int
     activation_min: int
     activation_max: int
+    input1_const: np.ndarray | None = None
+    input2_const: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class MinMaxParams:
+    """Elementwise Max (is_max) or Min: each operand requantized to the output grid, then compared."""
+
+    is_max: bool
+    input1: RequantParams
+    input2: RequantParams
     input1_const: np.ndarray | None = None
     input2_const: np.ndarray | None = None
 
@@ -185,7 +209,8 @@ class MoveParams:
     [x1_begin.., x1_end..], pad_mode 'constant'|'reflect'|'edge', pad_value in
     the input's integer domain) | 'slice' (starts, ends, steps per axis of the
     input, normalised: 0 <= start, end may be -1 for a negative step) |
-    'gather' (axis, indices) | 'split' (axis, split sizes; one requant per output).
+    'gather' (axis, indices) | 'split' (axis, split sizes; one requant per output) |
+    'expand' / 'tile' (output_shape; tile repeats = output_shape / input shape).
     """
 
     kind: str
@@ -221,6 +246,7 @@ class PoolParams:
     pad_bottom: int
     pad_right: int
     count_include_pad: bool
+    left_shift: int
     input_offset: int
     output_offset: int
     activation_min: int
@@ -236,6 +262,7 @@ class GlobalPoolParams:
 
     kind: str
     count: int
+    left_shift: int
     input_offset: int
     output_offset: int
     multiplier: int
@@ -249,6 +276,7 @@ class ResizeParams:
     """Resize of H and W. mode 'nearest': index_h/index_w; 'linear': index0/1 and Q10 weight1 per axis."""
 
     mode: str
+    left_shift: int
     input_offset: int
     output_offset: int
     multiplier: int
@@ -299,8 +327,18 @@ class L2NormParams:
     activation_max: int
 
 
-PARAM_TYPES = (RequantParams, ConvParams, AddParams, MulParams, ConcatParams, MoveParams,
+PARAM_TYPES = (RequantParams, ConvParams, AddParams, MulParams, MinMaxParams, ConcatParams, MoveParams,
                PoolParams, GlobalPoolParams, ResizeParams, LutParams, SoftmaxParams, L2NormParams)
+
+
+def headroom(max_abs: int) -> int:
+    """left_shift for a small accumulator: the largest k with max_abs * 2^k < 2^30."""
+    return max(0, 30 - int(max_abs).bit_length())
+
+
+def shifted_multiplier(real: float, left_shift: int) -> tuple[int, int]:
+    """(m, shift) of real / 2^left_shift, so requantize(acc << left_shift, m, shift) ~ acc * real."""
+    return quantize_multiplier(real / float(1 << left_shift))
 
 
 def qrange(dtype: str) -> tuple[int, int]:

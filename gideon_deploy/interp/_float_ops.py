@@ -81,6 +81,12 @@ def run_simple(graph: Graph, op: Op, v: list, out_shape) -> list[np.ndarray]:
         return [np.concatenate(v, axis=int(a.get("axis", 1)))]
     if k in ("Reshape", "Flatten", "Squeeze", "Unsqueeze", "Identity"):
         return [x.reshape(out_shape)]
+    if k == "Expand":
+        return [np.broadcast_to(x, np.broadcast_shapes(x.shape, tuple(out_shape))).copy()]
+    if k == "Tile":
+        return [np.tile(x, [o // i for o, i in zip(out_shape, x.shape)])]
+    if k in ("Max", "Min"):
+        return [(np.maximum if k == "Max" else np.minimum)(v[0], v[1])]
     if k == "Transpose":
         return [x.transpose(a.get("perm", range(x.ndim - 1, -1, -1)))]
     if k == "DepthToSpace":

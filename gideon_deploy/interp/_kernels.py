@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import BadInputError
 from ..fixedpoint import check_int32, requantize
-from ..intparams import (AddParams, ConcatParams, GlobalPoolParams, L2NormParams, LutParams, MoveParams,
+from ..intparams import (AddParams, ConcatParams, GlobalPoolParams, L2NormParams, LutParams, MinMaxParams, MoveParams,
                          MulParams, PoolParams, RequantParams, ResizeParams, SoftmaxParams, qrange)
 from ._conv import output_size
 
@@ -20,7 +20,7 @@ def clamp_cast(y: np.ndarray, lo: int, hi: int, dtype: str) -> np.ndarray:
 def requant_array(x: np.ndarray, rp: RequantParams, dtype: str) -> np.ndarray:
     if rp.identity:
         return x.astype(dtype, copy=False)
-    y = requantize(x.astype(np.int64) + rp.input_offset, rp.multiplier, rp.shift)
+    y = requantize((x.astype(np.int64) + rp.input_offset) << rp.left_shift, rp.multiplier, rp.shift)
     return clamp_cast(y + rp.output_offset, rp.activation_min, rp.activation_max, dtype)
 
 
@@ -38,8 +38,13 @@ def add(x1: np.ndarray, x2: np.ndarray, p: AddParams, dtype: str, where: str) ->
 def mul(x1: np.ndarray, x2: np.ndarray, p: MulParams, dtype: str, where: str) -> np.ndarray:
     acc = (x1.astype(np.int64) + p.input1_offset) * (x2.astype(np.int64) + p.input2_offset)
     check_int32(acc, where)
-    y = requantize(acc, p.output_multiplier, p.output_shift) + p.output_offset
+    y = requantize(acc << p.left_shift, p.output_multiplier, p.output_shift) + p.output_offset
     return clamp_cast(y, p.activation_min, p.activation_max, dtype)
+
+
+def minmax(x1: np.ndarray, x2: np.ndarray, p: MinMaxParams, dtype: str) -> np.ndarray:
+    a, b = requant_array(x1, p.input1, dtype), requant_array(x2, p.input2, dtype)
+    return np.maximum(a, b) if p.is_max else np.minimum(a, b)
 
 
 def concat(xs: list[np.ndarray], p: ConcatParams, dtype: str) -> np.ndarray:
@@ -80,6 +85,10 @@ def move(x: np.ndarray, p: MoveParams, dtype: str, where: str) -> np.ndarray:
         if x.size != int(np.prod(p.output_shape)):
             raise BadInputError(f"{where}: cannot reshape {x.shape} to {p.output_shape}")
         y = x.reshape(p.output_shape)
+    elif k == "expand":
+        y = np.broadcast_to(x, np.broadcast_shapes(x.shape, p.output_shape))
+    elif k == "tile":
+        y = np.tile(x, [o // i for o, i in zip(p.output_shape, x.shape)])
     elif k == "transpose":
         y = x.transpose(p.perm)
     elif k == "depth_to_space":
@@ -130,7 +139,7 @@ def pool(x: np.ndarray, p: PoolParams, dtype: str, where: str, pads=None) -> np.
     else:
         ones = np.pad(np.ones((1, 1, h, w), dtype=np.int64), widths)
         counts = np.broadcast_to(sum(windows(ones, p, oh, ow)), acc.shape)
-    y = requantize(acc, p.count_multiplier[counts], p.count_shift[counts]) + p.output_offset
+    y = requantize(acc << p.left_shift, p.count_multiplier[counts], p.count_shift[counts]) + p.output_offset
     return clamp_cast(y, p.activation_min, p.activation_max, dtype)
 
 
@@ -141,7 +150,7 @@ def global_pool(x: np.ndarray, p: GlobalPoolParams, dtype: str, where: str) -> n
     else:
         acc = (x.astype(np.int64) + p.input_offset).sum(axis=axes, keepdims=True)
         check_int32(acc, where)
-    y = requantize(acc, p.multiplier, p.shift) + p.output_offset
+    y = requantize(acc << p.left_shift, p.multiplier, p.shift) + p.output_offset
     return clamp_cast(y, p.activation_min, p.activation_max, dtype)
 
 
@@ -158,7 +167,7 @@ def resize(x: np.ndarray, p: ResizeParams, dtype: str, where: str) -> np.ndarray
     ww1 = p.weight1_w.astype(np.int64)
     acc = t[..., p.index0_w] * (one - ww1) + t[..., p.index1_w] * ww1
     check_int32(acc, where)
-    y = requantize(acc, p.multiplier, p.shift) + p.output_offset
+    y = requantize(acc << p.left_shift, p.multiplier, p.shift) + p.output_offset
     return clamp_cast(y, p.activation_min, p.activation_max, dtype)
 
 

@@ -3,7 +3,7 @@
 Used by tests as an oracle (onnxruntime via the front end is the main float
 oracle). Semantics are ONNX's; a fused ``clamp=(lo, hi)`` attr is applied to the
 op's output. Quantization info on tensors is ignored: weights with int8 data and
-``quant`` are dequantized, int32 biases likewise with s_in * s_w.
+``quant`` (weights, int32 biases, int8 constants) are dequantized.
 """
 from __future__ import annotations
 
@@ -49,16 +49,10 @@ def value(graph: Graph, name: str, arrays: Mapping[str, np.ndarray]) -> np.ndarr
     return data.astype(np.float64)
 
 
-def bias_value(graph: Graph, op: Op, arrays, channels: int, w_axis: int) -> np.ndarray:
+def bias_value(graph: Graph, op: Op, arrays, channels: int) -> np.ndarray:
     if len(op.inputs) < 3 or not op.inputs[2]:
         return np.zeros(channels)
-    t = graph.tensor(op.inputs[2])
-    if t.data is not None and t.data.dtype == np.int32:
-        w = graph.tensor(op.inputs[1]).quant
-        s_in = float(np.asarray(graph.tensor(op.inputs[0]).quant.scale).reshape(()))
-        return t.data.reshape(-1).astype(np.float64) * s_in * np.broadcast_to(
-            np.asarray(w.scale, dtype=np.float64).ravel(), (channels,))
-    return value(graph, op.inputs[2], arrays).reshape(-1)
+    return np.broadcast_to(value(graph, op.inputs[2], arrays).reshape(-1), (channels,))
 
 
 def conv(x, w, b, op: Op) -> np.ndarray:
@@ -80,12 +74,15 @@ def conv(x, w, b, op: Op) -> np.ndarray:
     return y + b.reshape(1, -1, 1, 1)
 
 
-def conv_transpose(x, w, b, op: Op, out_hw) -> np.ndarray:
-    top, left, _, _ = pads4(op)
+def conv_transpose(x, w, b, op: Op) -> np.ndarray:
+    top, left, bottom, right = pads4(op)
     (sh, sw), (dh, dw) = pair(op, "strides"), pair(op, "dilations")
+    oph, opw = pair(op, "output_padding", 0)
     g = int(op.attrs.get("group", 1))
     n, c, h, wd = x.shape
     _, cog, kh, kw = w.shape
+    out_hw = ((h - 1) * sh + oph + (kh - 1) * dh + 1 - top - bottom,
+              (wd - 1) * sw + opw + (kw - 1) * dw + 1 - left - right)
     cig = c // g
     full = np.zeros((n, cog * g, max((h - 1) * sh + (kh - 1) * dh + 1, top + out_hw[0]),
                      max((wd - 1) * sw + (kw - 1) * dw + 1, left + out_hw[1])))
@@ -98,12 +95,21 @@ def conv_transpose(x, w, b, op: Op, out_hw) -> np.ndarray:
     return full[:, :, top:top + out_hw[0], left:left + out_hw[1]] + b.reshape(1, -1, 1, 1)
 
 
-def pool(x, op: Op, out_hw) -> np.ndarray:
+def pool_size(n: int, k: int, s: int, d: int, begin: int, end: int, ceil: bool) -> int:
+    span = n + begin + end - ((k - 1) * d + 1)
+    out = (-(-span // s) if ceil else span // s) + 1
+    if ceil and (out - 1) * s >= n + begin:  # the last window must start inside the input or left pad
+        out -= 1
+    return out
+
+
+def pool(x, op: Op) -> np.ndarray:
     kh, kw = pair(op, "kernel_shape")
     (sh, sw), (dh, dw) = pair(op, "strides"), pair(op, "dilations")
     top, left, bottom, right = pads4(op)
     h, w = x.shape[2:]
-    oh, ow = out_hw
+    ceil = bool(op.attrs.get("ceil_mode", 0))
+    oh, ow = pool_size(h, kh, sh, dh, top, bottom, ceil), pool_size(w, kw, sw, dw, left, right, ceil)
     bottom = max(bottom, (oh - 1) * sh + (kh - 1) * dh + 1 - h - top)
     right = max(right, (ow - 1) * sw + (kw - 1) * dw + 1 - w - left)
     widths = ((0, 0), (0, 0), (top, bottom), (left, right))
@@ -122,8 +128,15 @@ def pool(x, op: Op, out_hw) -> np.ndarray:
 
 
 def resize(graph: Graph, x, op: Op) -> np.ndarray:
-    out_shape = graph.tensor(op.outputs[0]).shape
-    scales = graph.const(op.inputs[2]) if len(op.inputs) > 2 and op.inputs[2] else None
+    idx = 1 if op.kind == "Upsample" else 2
+    scales = graph.const(op.inputs[idx]) if len(op.inputs) > idx and op.inputs[idx] else None
+    sizes = graph.const(op.inputs[3]) if len(op.inputs) > 3 and op.inputs[3] else None
+    if sizes is not None and np.size(sizes):
+        out_shape = tuple(int(v) for v in np.asarray(sizes).reshape(-1))
+    elif scales is not None and np.size(scales):
+        out_shape = tuple(int(np.floor(n * float(f))) for n, f in zip(x.shape, np.asarray(scales).reshape(-1)))
+    else:
+        out_shape = graph.tensor(op.outputs[0]).shape
     sc = ([float(v) for v in np.asarray(scales).reshape(-1)[2:]] if scales is not None and np.size(scales) == 4
           else [out_shape[2] / x.shape[2], out_shape[3] / x.shape[3]])
     up = op.kind == "Upsample"
@@ -151,15 +164,15 @@ def run_float_op(graph: Graph, op: Op, arrays: Mapping[str, np.ndarray]) -> list
     v = [value(graph, n, arrays) if n else None for n in op.inputs]
     out_shape = graph.tensor(op.outputs[0]).shape
     if k == "Conv":
-        return [conv(v[0], v[1], bias_value(graph, op, arrays, v[1].shape[0], 0), op)]
+        return [conv(v[0], v[1], bias_value(graph, op, arrays, v[1].shape[0]), op)]
     if k == "ConvTranspose":
         co = v[1].shape[1] * int(op.attrs.get("group", 1))
-        return [conv_transpose(v[0], v[1], bias_value(graph, op, arrays, co, 1), op, out_shape[2:])]
+        return [conv_transpose(v[0], v[1], bias_value(graph, op, arrays, co), op)]
     if k in ("Gemm", "MatMul"):
         w = v[1].T if k == "Gemm" and int(op.attrs.get("transB", 0)) else v[1]
-        return [v[0] @ w + bias_value(graph, op, arrays, w.shape[1], 0)]
+        return [v[0] @ w + bias_value(graph, op, arrays, w.shape[1])]
     if k in ("MaxPool", "AveragePool"):
-        return [pool(v[0], op, out_shape[2:])]
+        return [pool(v[0], op)]
     if k in ("Resize", "Upsample"):
         return [resize(graph, v[0], op)]
     if k in UNARY:

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import BadInputError, InternalError
 from ..intparams import (AddParams, ConcatParams, ConvParams, GlobalPoolParams, L2NormParams, LutParams,
+                         MinMaxParams,
                          MoveParams, MulParams, PoolParams, ResizeParams, SoftmaxParams, qrange,
                          scale_of, zp_of)
 from ..ir import Graph, Op, QuantInfo
@@ -149,6 +150,10 @@ def run_op(qgraph: Graph, op: Op, params: Any, arrays: Mapping[str, np.ndarray],
         x1 = fetch(qgraph, op.inputs[0], arrays, p.input1_const)
         x2 = fetch(qgraph, op.inputs[1], arrays, p.input2_const)
         y = (_kernels.add if isinstance(p, AddParams) else _kernels.mul)(x1, x2, p, dtype, where)
+    elif isinstance(p, MinMaxParams):
+        x1 = fetch(qgraph, op.inputs[0], arrays, p.input1_const)
+        x2 = fetch(qgraph, op.inputs[1], arrays, p.input2_const)
+        y = _kernels.minmax(x1, x2, p, dtype)
     elif isinstance(p, ConcatParams):
         xs = [fetch(qgraph, n, arrays, c) for n, c in zip(op.inputs, p.input_consts)]
         y = _kernels.concat(xs, p, dtype)
