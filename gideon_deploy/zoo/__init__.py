@@ -40,13 +40,15 @@ def list_models() -> list[tuple[str, str, str]]:
 
 def _build_from(name: str, opts):
     _torch()
-    if name == "gideon":
-        from .gideon import build_gideon
+    import torch
 
-        return build_gideon(opts)
+    from .gideon import build_gideon
     from .superpoint import build_superpoint
 
-    return build_superpoint(opts)
+    # nn.Conv2d's constructor draws its default init from the global RNG; fork_rng
+    # restores the caller's state, so building a model never disturbs it.
+    with torch.random.fork_rng(devices=[]):
+        return build_gideon(opts) if name == "gideon" else build_superpoint(opts)
 
 
 def build(name: str, **options: Any):
