@@ -17,6 +17,10 @@ SECTIONS
         KEEP(*(.vectors))
         *(.text*)
     } > ITCM
+    /* Unwind tables stay next to the code: their PREL31 offsets reach only +-1 GiB. */
+    .ARM.exidx : {
+        *(.ARM.exidx* .gnu.linkonce.armexidx.*)
+    } > ITCM
     .rodata : {
         . = ALIGN(16);
         *(.rodata*)

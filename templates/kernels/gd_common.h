@@ -61,6 +61,14 @@ static inline int32_t gd_requantize(int32_t acc, int32_t m, int32_t shift)
     return gd_rounding_divide_by_pot(gd_srdhm(x, m), right);
 }
 
+/* acc * 2^left_shift (the headroom shift of small accumulators, see intparams.py), formed by
+ * multiplication because shifting a negative value left is undefined in C99; Python's
+ * requantize raises when the product would leave int32. */
+static inline int32_t gd_shl(int32_t acc, int32_t left_shift)
+{
+    return (int32_t)((int64_t)acc * ((int64_t)1 << left_shift));
+}
+
 static inline int32_t gd_clamp(int32_t v, int32_t lo, int32_t hi)
 {
     return (v < lo) ? lo : ((v > hi) ? hi : v);

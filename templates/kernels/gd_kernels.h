@@ -21,9 +21,20 @@ typedef struct {
 
 /* RequantParams: y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset). */
 typedef struct {
-    int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
+    int32_t input_offset, left_shift, output_offset, multiplier, shift, activation_min, activation_max;
     int32_t identity;  /* scales and zero points equal: a copy */
 } gd_requant_params_t;
+
+/* One value through a RequantParams (NULL or identity: unchanged). */
+static inline int32_t gd_requant_one(const gd_requant_params_t *p, int32_t x)
+{
+    int32_t v;
+    if (p == NULL || p->identity) {
+        return x;
+    }
+    v = gd_requantize(gd_shl(x + p->input_offset, p->left_shift), p->multiplier, p->shift) + p->output_offset;
+    return gd_clamp(v, p->activation_min, p->activation_max);
+}
 
 /* ConvParams (kinds conv and depthwise; Affine arrives as a depthwise 1x1). */
 typedef struct {
@@ -50,10 +61,18 @@ typedef struct {
 
 typedef struct {
     int32_t out_shape[4], input1_strides[4], input2_strides[4];
-    int32_t input1_offset, input2_offset;
+    int32_t left_shift, input1_offset, input2_offset;
     int32_t output_offset, output_multiplier, output_shift, activation_min, activation_max;
     const int8_t *input1_const, *input2_const;
 } gd_mul_params_t;
+
+/* MinMaxParams: both operands requantized to the output grid, then max (is_max) or min. */
+typedef struct {
+    int32_t out_shape[4], input1_strides[4], input2_strides[4];
+    int32_t is_max;
+    const gd_requant_params_t *input1, *input2;
+    const int8_t *input1_const, *input2_const;
+} gd_minmax_params_t;
 
 /* ConcatParams: per input the requant to the output scale; outer / inner element counts. */
 typedef struct {
@@ -61,13 +80,14 @@ typedef struct {
     const int32_t *inner;                /* [num_inputs]: elements per outer index */
     const gd_requant_params_t *inputs;   /* [num_inputs] */
     const int8_t *const *input_consts;   /* [num_inputs], NULL entries for run-time inputs */
+    int32_t activation_min, activation_max;  /* already applied by each input's requant */
 } gd_concat_params_t;
 
 /* PoolParams (MaxPool, AveragePool). */
 typedef struct {
     int32_t channels, in_h, in_w, out_h, out_w;
     int32_t kernel_h, kernel_w, stride_h, stride_w, dilation_h, dilation_w;
-    int32_t pad_top, pad_left, pad_bottom, pad_right, count_include_pad;
+    int32_t pad_top, pad_left, pad_bottom, pad_right, count_include_pad, left_shift;
     int32_t input_offset, output_offset, activation_min, activation_max;
     const gd_requant_params_t *requant;  /* max pool's rescale, or NULL */
     const int32_t *count_multiplier;     /* average: [kernel_h*kernel_w + 1] by divisor, or NULL */
@@ -75,14 +95,14 @@ typedef struct {
 } gd_pool_params_t;
 
 typedef struct {
-    int32_t channels, count;
+    int32_t channels, count, left_shift;
     int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
 } gd_global_pool_params_t;
 
 /* ResizeParams (H and W of an NCHW tensor); linear weights in Q(weight_bits). */
 typedef struct {
     int32_t channels, in_h, in_w, out_h, out_w;
-    int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
+    int32_t left_shift, input_offset, output_offset, multiplier, shift, activation_min, activation_max;
     int32_t weight_bits;
     const int32_t *index0_h, *index1_h, *weight1_h;  /* [out_h] */
     const int32_t *index0_w, *index1_w, *weight1_w;  /* [out_w] */
@@ -122,6 +142,7 @@ typedef struct {
 void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_minmax_s8(const gd_minmax_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8_t *output);
 void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_avgpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);

@@ -4,23 +4,13 @@
  */
 #include "gd_kernels.h"
 
-static int8_t requant_one(const gd_requant_params_t *p, int32_t x)
-{
-    int32_t v;
-    if (p->identity) {
-        return (int8_t)x;
-    }
-    v = gd_requantize(x + p->input_offset, p->multiplier, p->shift) + p->output_offset;
-    return (int8_t)gd_clamp(v, p->activation_min, p->activation_max);
-}
-
-/* y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset); a copy when
+/* y = clamp(requantize((x + input_offset) << left_shift, multiplier, shift) + output_offset); a copy when
  * identity. Works in place (input == output). */
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count)
 {
     int32_t i;
     for (i = 0; i < count; ++i) {
-        output[i] = requant_one(p, input[i]);
+        output[i] = (int8_t)gd_requant_one(p, input[i]);
     }
 }
 
@@ -44,7 +34,7 @@ void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8
         for (o = 0; o < p->outer; ++o) {
             for (j = 0; j < p->inner[k]; ++j) {
                 output[(size_t)o * (size_t)p->out_inner + (size_t)(offset + j)] =
-                    requant_one(&p->inputs[k], in[(size_t)o * (size_t)p->inner[k] + (size_t)j]);
+                    (int8_t)gd_requant_one(&p->inputs[k], in[(size_t)o * (size_t)p->inner[k] + (size_t)j]);
             }
         }
         offset += p->inner[k];

@@ -5,21 +5,12 @@
  *            MaxPool with -inf) and every window holds a real tap (pads < kernel).
  *   average: acc = sum (x + input_offset) over the window's real taps, n = kernel_h*kernel_w
  *            when count_include_pad else the real taps; y = clamp(requantize(acc,
- *            count_multiplier[n], count_shift[n]) + output_offset). |acc| <= 255 * n.
+ *            count_multiplier[n], count_shift[n]) + output_offset) with acc shifted left by
+ *            left_shift first (headroom, see intparams.py). |acc| <= 255 * n.
  * Rows are addressed modulo band->in_rows / out_rows, so the same call runs on a whole
  * tensor (rows = height) or on a rolling line buffer of a tiled segment.
  */
 #include "gd_kernels.h"
-
-static int8_t requant_value(const gd_requant_params_t *p, int32_t x)
-{
-    int32_t v;
-    if (p == NULL || p->identity) {
-        return (int8_t)x;
-    }
-    v = gd_requantize(x + p->input_offset, p->multiplier, p->shift) + p->output_offset;
-    return (int8_t)gd_clamp(v, p->activation_min, p->activation_max);
-}
 
 void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output)
 {
@@ -44,7 +35,7 @@ void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
                         }
                     }
                 }
-                out_c[(size_t)(oy % band->out_rows) * (size_t)p->out_w + (size_t)ox] = requant_value(p->requant, best);
+                out_c[(size_t)(oy % band->out_rows) * (size_t)p->out_w + (size_t)ox] = (int8_t)gd_requant_one(p->requant, best);
             }
         }
     }
@@ -73,7 +64,7 @@ void gd_avgpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
                     }
                 }
                 n = p->count_include_pad ? p->kernel_h * p->kernel_w : taps;
-                y = gd_requantize(acc, p->count_multiplier[n], p->count_shift[n]) + p->output_offset;
+                y = gd_requantize(gd_shl(acc, p->left_shift), p->count_multiplier[n], p->count_shift[n]) + p->output_offset;
                 out_c[(size_t)(oy % band->out_rows) * (size_t)p->out_w + (size_t)ox] =
                     (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
             }
@@ -98,7 +89,7 @@ void gd_global_pool_s8(const gd_global_pool_params_t *p, int32_t is_max, const i
         if (is_max) {
             acc += p->input_offset;
         }
-        y = gd_requantize(acc, p->multiplier, p->shift) + p->output_offset;
+        y = gd_requantize(gd_shl(acc, p->left_shift), p->multiplier, p->shift) + p->output_offset;
         output[c] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
     }
 }

@@ -3,7 +3,7 @@
  * linear: v = x + input_offset at the four neighbours; with wx1 = weight1_w[ox],
  *   wx0 = 2^weight_bits - wx1 (likewise y), acc = (v00 wx0 + v01 wx1) wy0 + (v10 wx0 + v11 wx1) wy1
  *   exactly (|acc| <= 255 * 2^20 < 2^28, no intermediate rounding), then
- *   y = clamp(requantize(acc, multiplier, shift) + output_offset).
+ *   y = clamp(requantize(acc << left_shift, multiplier, shift) + output_offset).
  * nearest: y = requant(x[index0_h[oy], index0_w[ox]]).
  */
 #include "gd_kernels.h"
@@ -24,7 +24,7 @@ void gd_resize_linear_s8(const gd_resize_params_t *p, const int8_t *input, int8_
                 const int32_t top = ((int32_t)r0[i0] + p->input_offset) * wx0 + ((int32_t)r0[i1] + p->input_offset) * wx1;
                 const int32_t bottom = ((int32_t)r1[i0] + p->input_offset) * wx0 + ((int32_t)r1[i1] + p->input_offset) * wx1;
                 const int32_t acc = top * wy0 + bottom * wy1;
-                const int32_t y = gd_requantize(acc, p->multiplier, p->shift) + p->output_offset;
+                const int32_t y = gd_requantize(gd_shl(acc, p->left_shift), p->multiplier, p->shift) + p->output_offset;
                 output[((size_t)c * (size_t)p->out_h + (size_t)oy) * (size_t)p->out_w + (size_t)ox] =
                     (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
             }
@@ -39,12 +39,7 @@ void gd_resize_nearest_s8(const gd_resize_params_t *p, const int8_t *input, int8
         const int8_t *x = input + (size_t)c * (size_t)p->in_h * (size_t)p->in_w;
         for (oy = 0; oy < p->out_h; ++oy) {
             for (ox = 0; ox < p->out_w; ++ox) {
-                int32_t v = x[(size_t)p->index0_h[oy] * (size_t)p->in_w + (size_t)p->index0_w[ox]];
-                if (p->requant != NULL && !p->requant->identity) {
-                    v = gd_requantize(v + p->requant->input_offset, p->requant->multiplier, p->requant->shift) +
-                        p->requant->output_offset;
-                    v = gd_clamp(v, p->requant->activation_min, p->requant->activation_max);
-                }
+                const int32_t v = gd_requant_one(p->requant, x[(size_t)p->index0_h[oy] * (size_t)p->in_w + (size_t)p->index0_w[ox]]);
                 output[((size_t)c * (size_t)p->out_h + (size_t)oy) * (size_t)p->out_w + (size_t)ox] = (int8_t)v;
             }
         }

@@ -1,0 +1,93 @@
+"""MoveParams -> strided gathers (and depth_to_space), the index arithmetic done in Python.
+
+A gather call copies ``y[a, b, c, d] = x[start + a s0 + b s1 + c s2 + d s3]`` into a
+contiguous output block, so every Reshape / Transpose / Slice / Split and a Gather whose
+index blocks are contiguous in the output becomes one or a few such calls. When the
+op's RequantParams is not the identity, an in-place ``gd_requant_s8`` follows.
+A reshape whose output the planner placed on its input (a view) costs nothing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import UnsupportedModelError
+from ..intparams import MoveParams, RequantParams
+from ..ir import Graph, Op
+from .bindings import Call, Struct, _Namer, c_int, c_list, shape4, strides_of, struct_fields
+
+
+def gather_call(op: Op, namer: _Namer, suffix: str, out_shape, in_strides, start: int,
+                out_offset: int, out_index: int = 0) -> Call:
+    fields = [("out_shape", c_list(shape4(tuple(out_shape)))),
+              ("in_strides", c_list([0] * (4 - len(in_strides)) + list(in_strides))), ("start", c_int(start))]
+    out = f"{{o:{out_index}}}" if out_offset == 0 else f"({{o:{out_index}}} + {out_offset})"
+    return Call(op.name, op.kind, "gd_gather_s8", [f"&{{p{suffix}}}", "{t:0}", out],
+                structs=[Struct("gd_gather_params_t", f"{namer.prefix}_p{suffix}", fields)],
+                reads=[op.inputs[0]], writes=[op.outputs[out_index]])
+
+
+def requant_call(op: Op, namer: _Namer, rq: RequantParams, count: int, out_index: int = 0) -> list[Call]:
+    if rq.identity:
+        return []
+    suffix = f"_rq{out_index}"
+    return [Call(op.name, op.kind, "gd_requant_s8",
+                 [f"&{{p{suffix}}}", f"{{o:{out_index}}}", f"{{o:{out_index}}}", c_int(count)],
+                 structs=[Struct("gd_requant_params_t", f"{namer.prefix}_p{suffix}",
+                                 struct_fields(rq, namer, f"rq{out_index}_"))],
+                 writes=[op.outputs[out_index]], comment="in-place rescale")]
+
+
+def bind_move(g: Graph, op: Op, p: MoveParams, namer: _Namer) -> list[Call]:
+    in_shape = tuple(g.tensor(op.inputs[0]).shape)
+    strides = strides_of(in_shape)
+    out_shape = tuple(g.tensor(op.outputs[0]).shape)
+    count = int(math.prod(out_shape))
+    kind = p.kind
+    if kind == "reshape":
+        rq = p.requant[0]
+        return [Call(op.name, op.kind, "gd_requant_s8", ["&{p}", "{t:0}", "{o:0}", c_int(count)],
+                     structs=[Struct("gd_requant_params_t", f"{namer.prefix}_p", struct_fields(rq, namer, ""))],
+                     reads=[op.inputs[0]], writes=[op.outputs[0]], comment="reshape",
+                     view_of=op.inputs[0] if rq.identity else None)]
+    if kind == "transpose":
+        calls = [gather_call(op, namer, "", out_shape, [strides[i] for i in p.perm], 0, 0)]
+    elif kind == "slice":
+        start = sum(s * st for s, st in zip(p.starts, strides))
+        calls = [gather_call(op, namer, "", out_shape, [a * b for a, b in zip(p.steps, strides)], start, 0)]
+    elif kind == "gather":
+        calls = bind_gather(op, namer, p, in_shape, strides)
+    elif kind == "split":
+        calls, begin = [], 0
+        for j, size in enumerate(p.split):
+            shape = list(in_shape)
+            shape[p.axis] = size
+            calls.append(gather_call(op, namer, f"{j}", shape, strides, begin * strides[p.axis], 0, j))
+            calls += requant_call(op, namer, p.requant[j], int(math.prod(shape)), j)
+            begin += size
+        return calls
+    elif kind == "depth_to_space":
+        if len(in_shape) != 4 or in_shape[0] != 1:
+            raise UnsupportedModelError(f"op {op.name!r}: DepthToSpace needs a 1xCxHxW input")
+        fields = [("out_c", c_int(out_shape[1])), ("in_h", c_int(in_shape[2])), ("in_w", c_int(in_shape[3])),
+                  ("blocksize", c_int(p.blocksize)), ("crd", "1" if p.mode == "CRD" else "0")]
+        calls = [Call(op.name, op.kind, "gd_depth_to_space_s8", ["&{p}", "{t:0}", "{o:0}"],
+                      structs=[Struct("gd_depth_to_space_params_t", f"{namer.prefix}_p", fields)],
+                      reads=[op.inputs[0]], writes=[op.outputs[0]])]
+    else:
+        raise UnsupportedModelError(f"op {op.name!r}: data movement {kind!r} has no C kernel yet")
+    return calls + requant_call(op, namer, p.requant[0], count)
+
+
+def bind_gather(op: Op, namer: _Namer, p: MoveParams, in_shape, strides) -> list[Call]:
+    idx = np.asarray(p.indices).reshape(-1)
+    outer = int(math.prod(in_shape[:p.axis]))
+    inner = int(math.prod(in_shape[p.axis + 1:]))
+    block = list(in_shape)
+    block[p.axis] = 1
+    if outer != 1 and idx.size != 1:
+        raise UnsupportedModelError(f"op {op.name!r}: Gather of several indices below a non-unit outer "
+                                    "dimension has no C kernel yet")
+    return [gather_call(op, namer, f"{j}", block, strides, int(i) * strides[p.axis], j * inner)
+            for j, i in enumerate(idx)]
