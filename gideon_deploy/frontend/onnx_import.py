@@ -229,13 +229,12 @@ def _walk(order, opset: int, tensors: dict[str, Tensor], source: str) -> list[Op
         ctx = NodeCtx(node, name, opset, tensors, ops, names, static)
         start = len(ops)
         try:
-            ops_nn_safe_call(ctx, source)
+            _run_handler(ctx, source, lambda: _fold_new_ops(ops, start, tensors, static, names))
         except Unsupported as exc:
             del ops[start:]
             unsupported.append(_unsupported_line(node, name, tensors, unknown, str(exc)))
             unknown.update(node.output)
             continue
-        _fold_new_ops(ops, start, tensors, static, names)
         _check_outputs(node, name, tensors, source)
     if unsupported:
         raise UnsupportedModelError(
@@ -244,11 +243,12 @@ def _walk(order, opset: int, tensors: dict[str, Tensor], source: str) -> list[Op
     return ops
 
 
-def ops_nn_safe_call(ctx: NodeCtx, source: str) -> None:
-    """Run the node's handler; malformed attributes become a bad-input error naming the node."""
+def _run_handler(ctx: NodeCtx, source: str, fold) -> None:
+    """Run the node's handler, then fold; malformed attributes become a bad-input error naming the node."""
     try:
         HANDLERS[ctx.node.op_type](ctx)
-    except Unsupported:
+        fold()
+    except (Unsupported, InternalError):
         raise
     except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
         raise BadInputError(f"{source}: node {ctx.name!r} ({ctx.node.op_type}) is malformed: "

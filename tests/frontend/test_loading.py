@@ -124,3 +124,13 @@ def test_export_preserves_names_and_extra_outputs():
     assert got["p"].shape == graph.tensors["p"].shape
     np.testing.assert_array_equal(got["x"], feeds["x"])
     np.testing.assert_array_equal(got["w"], graph.tensors["w"].data)
+
+
+def test_unsorted_nodes_and_constant_output():
+    """Nodes out of topological order are sorted; an output that folds to a constant still exports."""
+    nodes = [N("Add", ["r", "r"], ["y"]), N("Relu", ["x"], ["r"]), N("Shape", ["x"], ["shape"])]
+    model = make_model(nodes, [("x", [2, 3])], [("y", None), ("shape", None, TensorProto.INT64)])
+    graph = check_round_trip(model)
+    assert [op.kind for op in graph.ops] == ["Relu", "Add"]
+    assert graph.tensors["shape"].is_const
+    assert run_float(graph, random_feeds(graph))["shape"].tolist() == [2, 3]
