@@ -8,6 +8,7 @@ Into the producing op (y = s * P(x) + t, P linear with output channel m):
 - Conv W[m, c, k...], b[m]:      W'[m] = s[m] W[m],          b' = s b + t
 - ConvTranspose W[c, j, k...] (output channel m = group(c) * M/g + j): W'[c, j] = s[m] W[c, j]
 - Gemm Y = alpha A B + beta C:   columns of B scaled by s,   C' = s beta C + t, beta' = 1
+- Affine(x, a, b):               a' = s a,                    b' = s b + t
 
 Into the consuming op (Q(s * x + t), Q with input channel c):
 
@@ -110,6 +111,12 @@ def _fold_producer(graph: Graph, prod: Op, chain: list[Op], s: np.ndarray, t: np
         w2 = w * s_w.reshape(s_w.shape + (1,) * (w.ndim - 2))
         b2 = _bias(graph, prod, 2, s.size) * s + t
         graph, new = _set_inputs(graph, prod, w2, b2, 2)
+    elif prod.kind == "Affine" and w.size == s.size:
+        b = graph.const(prod.inputs[2]).astype(np.float64).reshape(-1)
+        dtype = graph.tensor(prod.inputs[1]).dtype
+        graph, sname = add_const(graph, f"{prod.name}.scale_folded", (w.reshape(-1) * s).astype(dtype))
+        graph, tname = add_const(graph, f"{prod.name}.bias_folded", (b * s + t).astype(dtype))
+        new = prod.replace(inputs=(prod.inputs[0], sname, tname))
     elif prod.kind == "Gemm" and w.ndim == 2:
         w2 = w * (s[:, None] if prod.attrs.get("transB", 0) else s[None, :])
         b2 = float(prod.attrs.get("beta", 1.0)) * _bias(graph, prod, 2, s.size) * s + t

@@ -59,3 +59,16 @@ def test_residual_add_relu_fuses_but_maxpool_relu_does_not():
     model = make_model(nodes, {"x": (1, 2, 4, 4), "x2": (1, 2, 4, 4)}, ["y", "z"])
     g = check_equivalent(model, [fuse_activation])
     assert kinds(g) == ["Add", "MaxPool", "Relu"] and g.ops[0].outputs == ("y",)
+
+
+def test_hardsigmoid_after_conv_folds_its_affine_part_and_clamps_to_unit():
+    rng = np.random.default_rng(3)
+    inits = {"w": rng.normal(0, 1, (4, 3, 3, 3)).astype(np.float32), "b": rng.normal(0, 1, 4).astype(np.float32)}
+    nodes = [conv_node("x", "w", "b", "c", name="conv"),
+             helper.make_node("HardSigmoid", ["c"], ["h"], name="hs", alpha=1 / 6, beta=0.5),
+             helper.make_node("HardSigmoid", ["x2"], ["y2"], name="hs2")]
+    model = make_model(nodes, {"x": (1, 3, 6, 6), "x2": (1, 2, 3, 3)}, ["h", "y2"], inits)
+    g = check_equivalent(model, [fuse_activation])
+    assert kinds(g) == ["Conv", "HardSigmoid"]
+    assert g.ops[0].outputs == ("h",) and g.ops[0].attrs["clamp"] == (0.0, 1.0)
+    assert g.ops[0].attrs["act"] == "HardSigmoid"
