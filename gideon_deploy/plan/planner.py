@@ -8,7 +8,8 @@
    on-chip activation room. The segment alive at the peak step is tiled with
    more and more bands (2, 3, 4, 6, ...) until the schedule fits or nothing
    tiled is at the peak any more. ``tile="on"`` tiles every region with the
-   band count that gives the least memory; ``tile="off"`` never tiles.
+   band count that gives the least line-buffer memory, even where that costs
+   more than the untiled plan (a networks whose large maps shrink fast); ``tile="off"`` never tiles.
 5. Weights: policy ``sram-if-room`` puts the largest weights that fit into the
    room on chip above the activations, the rest into the first other weights
    pool (flash); policy ``flash`` sends all weights there.
@@ -117,8 +118,6 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
     schedule = untiled
     if tile == "on":
         schedule = _tile_everything(graph, primary.alignment, beam)
-        if schedule.peak >= untiled.peak:
-            schedule = untiled
     elif tile == "auto" and untiled.peak > primary.size:
         # once tiling is needed, aim to leave the weights room on chip too (when they can fit at all)
         wbytes = sum(weight_tensors(graph).values())

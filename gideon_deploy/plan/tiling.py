@@ -96,7 +96,9 @@ def row_map(graph: Graph, op: Op) -> RowMap | None:
     if op.kind in CHANNEL_OPS and a.get("axis") in (1, -3) and not broadcast:
         return RowMap("same", rows_in)
     if op.kind == "Slice" and not broadcast:
-        axes = graph.const(op.inputs[3]) if len(op.inputs) > 3 and op.inputs[3] else None
+        axes = a.get("axes")
+        if axes is None and len(op.inputs) > 3 and op.inputs[3]:
+            axes = graph.const(op.inputs[3])
         if axes is not None and all(int(x) % 4 in (1, 3) for x in np.ravel(axes)):
             return RowMap("same", rows_in[:1])
     return None
