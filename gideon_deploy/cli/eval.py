@@ -16,6 +16,7 @@ from .options import input_shape_option, parse_input_shapes
 @click.option("--pairs", type=click.Path(file_okay=False), help="Folders of 1.png, k.png and H_1_k.")
 @click.option("--synthetic", type=click.Path(), help="Photos (a folder) for seeded synthetic pairs.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the synthetic pairs.")
+@click.option("--limit", type=int, help="--synthetic: use only the first N photos (sorted by name).")
 @click.option("--int8", "int8", metavar="QDQ_OR_CALIB",
               help="The int8 row: a QDQ .onnx, or a folder of calibration images to quantize with.")
 @click.option("--threshold", default="adaptive", show_default=True,
@@ -29,7 +30,7 @@ from .options import input_shape_option, parse_input_shapes
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the results as JSON.")
 @click.option("--per-pair", is_flag=True, help="Include every pair's figures in the JSON.")
 @input_shape_option
-def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, int8, threshold: str, ort_int8: bool,
+def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, limit, int8, threshold: str, ort_int8: bool,
              calib, no_orb: bool, heatmap_output, desc_output, json_path, per_pair: bool,
              input_shapes) -> None:
     """The paper's HPatches table (Rep/Cor, illumination/viewpoint) for MODEL, float32 against int8."""
@@ -37,7 +38,7 @@ def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, int8, threshold:
 
     if not Path(model).is_file():
         raise BadInputError(f"{model}: no such model file")
-    dataset = load_dataset(hpatches, pairs, synthetic, seed)
+    dataset = load_dataset(hpatches, pairs, synthetic, seed, limit)
     result = evaluate(model, dataset, int8=int8, threshold=threshold, ort_int8=ort_int8,
                       orb=not no_orb, calib=calib, input_shapes=parse_input_shapes(input_shapes),
                       heatmap_output=heatmap_output, desc_output=desc_output, details=per_pair,

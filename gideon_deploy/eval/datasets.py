@@ -227,15 +227,15 @@ def crop_resize(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 
 
 def random_homography(rng: np.random.Generator, size: tuple[int, int]) -> np.ndarray:
-    """Rotation up to 20 deg, scale 0.8-1.25, corner jitter up to 10%, shift up to 8%."""
+    """Rotation up to 25 deg, scale 0.7-1.4 (log-uniform), corner jitter up to 15%, shift up to 10%."""
     h, w = size
     c = np.array([w / 2.0, h / 2.0])
     corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=np.float64)
-    angle = math.radians(rng.uniform(-20.0, 20.0))
-    scale = math.exp(rng.uniform(math.log(0.8), math.log(1.25)))
+    angle = math.radians(rng.uniform(-25.0, 25.0))
+    scale = math.exp(rng.uniform(math.log(0.7), math.log(1.4)))
     rot = scale * np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
-    jitter = rng.uniform(-0.1, 0.1, size=(4, 2)) * [w, h]
-    shift = rng.uniform(-0.08, 0.08, size=2) * [w, h]
+    jitter = rng.uniform(-0.15, 0.15, size=(4, 2)) * [w, h]
+    shift = rng.uniform(-0.1, 0.1, size=2) * [w, h]
     dst = (corners - c + jitter) @ rot.T + c + shift
     import cv2
 
@@ -270,10 +270,14 @@ def synthetic_pair(img: np.ndarray, kind: str, rng: np.random.Generator) -> tupl
     return photometric_change(rng, img), np.eye(3)
 
 
-def synthetic_sequences(images: Path | str, seed: int = 0,
-                        size: tuple[int, int] = SYNTHETIC_SIZE) -> Dataset:
-    """One viewpoint and one illumination pair per photo, deterministic for a seed."""
+def synthetic_sequences(images: Path | str, seed: int = 0, size: tuple[int, int] = SYNTHETIC_SIZE,
+                        limit: int | None = None) -> Dataset:
+    """One viewpoint and one illumination pair per photo (the first ``limit``), deterministic for a seed."""
     files = list_images(images)
+    if limit is not None:
+        if limit <= 0:
+            raise BadInputError(f"--limit must be positive, got {limit}")
+        files = files[:limit]
     seqs: list[Sequence] = []
     for i, path in enumerate(files):
         base = crop_resize(read_image(path), size)

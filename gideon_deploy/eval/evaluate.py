@@ -32,7 +32,7 @@ def default_calibration() -> Path:
 
 
 def load_dataset(hpatches: str | Path | None = None, pairs: str | Path | None = None,
-                 synthetic: str | Path | None = None, seed: int = 0) -> Dataset:
+                 synthetic: str | Path | None = None, seed: int = 0, limit: int | None = None) -> Dataset:
     """Exactly one of the three sources."""
     given = [x for x in (hpatches, pairs, synthetic) if x is not None]
     if len(given) != 1:
@@ -41,7 +41,7 @@ def load_dataset(hpatches: str | Path | None = None, pairs: str | Path | None = 
         return read_hpatches(hpatches)
     if pairs is not None:
         return read_pairs(pairs)
-    return synthetic_sequences(synthetic, seed=seed)
+    return synthetic_sequences(synthetic, seed=seed, limit=limit)
 
 
 def _as_dataset(dataset: Dataset | str | Path) -> Dataset:

@@ -12,8 +12,11 @@ reads the outputs in their integer form:
   renormalisation); a per-channel one is dequantized.
 
 ``load_int8(model, source)``: ``source`` is a QDQ ONNX file (imported with
-``import_qdq``, integer params derived) or a folder of calibration images
-(``quantize_model`` on the model, H5's defaults).
+``import_qdq``, integer params from ``derive_params``) or a folder of
+calibration images: the model is folded (``passes.fold_model``) and quantized
+with ``quant.quantize_model`` and its defaults (min/max observers), or, where
+that entry point is absent, ``quant.calibrate`` + ``quantize_graph`` +
+``derive_params``, the same steps.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BadInputError, UnsupportedModelError
+from ..errors import BadInputError, InternalError, UnsupportedModelError
 from .adapters import Layout, cells_to_heatmap, detect_layout, prepare_input
 from .keypoints import fixed_point_scores, quantized_scores
 from .protocol import Frame
@@ -54,7 +57,13 @@ class Int8Model:
         x = prepare_input(img, self.channels, self.size)
         quant = self.qgraph.tensors[self.input_name].quant
         xq = quantize_array(x, quant) if quant is not None else x
-        return run_int8(self.qgraph, self.params, {self.input_name: xq})
+        outs = run_int8(self.qgraph, self.params, {self.input_name: xq})
+        for name, arr in outs.items():
+            want = self.qgraph.tensors[name].shape
+            if tuple(np.shape(arr)) != tuple(want):
+                raise InternalError(f"int8 interpreter output {name!r} has shape {np.shape(arr)}, "
+                                    f"the graph declares {want}")
+        return outs
 
     def dequantized(self, outs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         from ..interp.int8 import dequantize_array
@@ -97,21 +106,29 @@ class Int8Model:
 
 
 def load_int8(model: str | Path, source: str | Path, input_shapes: dict | None = None,
-              observer: str | None = None):
-    """(qgraph, params): from a QDQ ONNX file, or by quantizing ``model`` on a calibration folder."""
+              samples: int | None = None):
+    """(qgraph, params): from a QDQ ONNX file, or by folding and quantizing ``model`` on a folder."""
     from ..frontend import load_model
+    from ..intparams import derive_params
 
     source = Path(source)
     if source.is_file() and source.suffix.lower() == ".onnx":
-        from ..intparams import derive_params
-        from ..quant import import_qdq
+        from ..quant.qdq import import_qdq
 
-        qgraph = import_qdq(load_model(source, input_shapes))
+        qgraph = import_qdq(load_model(str(source), input_shapes=input_shapes or None))
         return qgraph, derive_params(qgraph)
-    if source.is_dir():
-        from ..quant import quantize_model
+    if not source.is_dir():
+        raise BadInputError(f"--int8 {source}: expected a QDQ .onnx file or a folder of calibration images")
+    from .. import quant
+    from ..passes import fold_model
 
-        kwargs = {"observer": observer} if observer else {}
-        qgraph, params, _report = quantize_model(load_model(model, input_shapes), str(source), **kwargs)
+    folded = fold_model(load_model(str(model), input_shapes=input_shapes or None))
+    if hasattr(quant, "quantize_model"):
+        qgraph, params, _report = quant.quantize_model(folded, str(source), samples=samples)
         return qgraph, params
-    raise BadInputError(f"--int8 {source}: expected a QDQ .onnx file or a folder of calibration images")
+    from ..quant.calibrate import calibrate
+    from ..quant.quantize import quantize_graph
+
+    cal = calibrate(folded, source, samples=samples, quiet=True)
+    qgraph = quantize_graph(folded, cal.ranges)
+    return qgraph, derive_params(qgraph)
