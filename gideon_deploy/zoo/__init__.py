@@ -71,7 +71,7 @@ def onnx_model(name: str, *, module=None, adaptive_threshold: float | None = Non
     """(ONNX bytes, figures) of zoo model ``name``; nothing written."""
     import onnx
 
-    from .export import onnx_bytes
+    from .onnx_export import onnx_bytes
     from .stats import activation_figures, conv_figures
 
     opts = parse_options(name, **options)
@@ -91,7 +91,7 @@ def figures(name: str, **options: Any) -> dict:
 def export(name: str, path: str | Path, *, module=None, adaptive_threshold: float | None = None,
            **options: Any) -> dict:
     """Write zoo model ``name`` as ONNX to ``path`` (atomically); returns its figures."""
-    from .export import check_output_path, write_atomic
+    from .onnx_export import check_output_path, write_atomic
 
     check_output_path(path)
     data, fig = onnx_model(name, module=module, adaptive_threshold=adaptive_threshold, **options)

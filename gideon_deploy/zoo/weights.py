@@ -65,6 +65,10 @@ def load_state_dict_file(path: str | Path, expected: Mapping[str, torch.Tensor],
     if problems:
         raise BadInputError(f"--weights {path} does not fit zoo model {model!r} with these options: "
                             + "; ".join(problems))
+    bad = sorted(k for k, v in sd.items() if v.is_floating_point() and not bool(torch.isfinite(v).all()))
+    if bad:
+        raise BadInputError(f"--weights {path}: values are not finite (NaN or inf) in {', '.join(bad[:8])}; "
+                            "the file holds a diverged or corrupt model")
     out = {}
     for key, ref in expected.items():
         value = sd.get(key, ref)
