@@ -31,7 +31,10 @@ def requant_params(op: Op, qi: QuantInfo, qo: QuantInfo) -> RequantParams:
                          activation_min=lo, activation_max=hi, identity=same)
 
 
-def const_input(g: Graph, op: Op, index: int) -> np.ndarray | None:
+def const_input(g: Graph, op: Op, index: int, attr: str | None = None) -> np.ndarray | None:
+    """A constant operand: the canonical attr (the front end's form) or ONNX's constant input."""
+    if attr is not None and op.attrs.get(attr) is not None:
+        return np.asarray(op.attrs[attr])
     if len(op.inputs) <= index or not op.inputs[index]:
         return None
     data = g.const(op.inputs[index])
@@ -79,16 +82,15 @@ def derive_move(g: Graph, op: Op) -> MoveParams:
 
 def derive_pad(g: Graph, op: Op, rq, qi: QuantInfo, out_shape) -> MoveParams:
     rank = len(g.tensor(op.inputs[0]).shape)
-    pads = const_input(g, op, 1)
-    pads = [int(p) for p in (pads if pads is not None else op.attrs.get("pads", []))]
-    axes = const_input(g, op, 3)
+    pads = [int(p) for p in const_input(g, op, 1, "pads")]
+    axes = None if "pads" in op.attrs else const_input(g, op, 3, "axes")
     if axes is not None:
         full = [0] * (2 * rank)
         for i, ax in enumerate(int(v) % rank for v in axes):
             full[ax], full[ax + rank] = pads[i], pads[i + len(axes)]
         pads = full
-    value = const_input(g, op, 2)
-    value = float(value.reshape(-1)[0]) if value is not None and value.size else float(op.attrs.get("value", 0.0))
+    value = const_input(g, op, 2, "value")
+    value = float(value.reshape(-1)[0]) if value is not None and value.size else 0.0
     mode = str(op.attrs.get("mode", "constant"))
     if mode not in ("constant", "reflect", "edge"):
         raise UnsupportedModelError(f"op {op.name!r}: Pad mode {mode!r}")
@@ -101,12 +103,10 @@ def derive_pad(g: Graph, op: Op, rq, qi: QuantInfo, out_shape) -> MoveParams:
 def derive_slice(g: Graph, op: Op, rq, out_shape) -> MoveParams:
     shape = g.tensor(op.inputs[0]).shape
     rank = len(shape)
-    starts, ends = const_input(g, op, 1), const_input(g, op, 2)
-    if starts is None:
-        starts, ends = np.array(op.attrs["starts"]), np.array(op.attrs["ends"])
-    axes = const_input(g, op, 3)
+    starts, ends = const_input(g, op, 1, "starts"), const_input(g, op, 2, "ends")
+    axes = const_input(g, op, 3, "axes")
     axes = np.arange(len(starts)) if axes is None else axes
-    steps = const_input(g, op, 4)
+    steps = const_input(g, op, 4, "steps")
     steps = np.ones(len(starts), dtype=np.int64) if steps is None else steps
     s_all, e_all, st_all = [0] * rank, list(shape), [1] * rank
     for st, en, ax, step in zip(starts.tolist(), ends.tolist(), axes.tolist(), steps.tolist()):
@@ -238,7 +238,7 @@ def derive_resize(g: Graph, op: Op) -> ResizeParams:
     in_shape, out_shape = g.tensor(op.inputs[0]).shape, g.tensor(op.outputs[0]).shape
     if len(in_shape) != 4 or in_shape[:2] != out_shape[:2]:
         raise UnsupportedModelError(f"op {op.name!r}: Resize only of H and W of a 4-D tensor")
-    scales = const_input(g, op, 2)
+    scales = const_input(g, op, 1 if op.kind == "Upsample" else 2, "scales")
     if scales is not None and scales.size == 4:
         scale_hw = [float(v) for v in scales.reshape(-1)[2:]]
     else:
@@ -307,9 +307,9 @@ def derive_lut(g: Graph, op: Op) -> LutParams:
     lo, hi = activation_bounds(op, qo)
     offset = -qrange(qi.dtype)[0]
     if op.kind == "Clip":
-        cmin, cmax = const_input(g, op, 1), const_input(g, op, 2)
-        a_lo = float(cmin.reshape(())) if cmin is not None else float(op.attrs.get("min", -np.inf))
-        a_hi = float(cmax.reshape(())) if cmax is not None else float(op.attrs.get("max", np.inf))
+        cmin, cmax = const_input(g, op, 1, "min"), const_input(g, op, 2, "max")
+        a_lo = float(cmin.reshape(())) if cmin is not None else -np.inf
+        a_hi = float(cmax.reshape(())) if cmax is not None else np.inf
         table = build_table(lambda x: np.clip(x, a_lo, a_hi), qi, qo, lo, hi)
         return LutParams(table=table, table_offset=offset)
     if op.kind == "PRelu":

@@ -8,7 +8,9 @@ from ..ir import Graph, Op
 from ._kernels import depth_to_space, space_to_depth
 
 
-def _const(graph: Graph, op: Op, i: int):
+def _const(graph: Graph, op: Op, i: int, attr: str | None = None):
+    if attr is not None and op.attrs.get(attr) is not None:
+        return np.asarray(op.attrs[attr])
     if len(op.inputs) <= i or not op.inputs[i]:
         return None
     return graph.const(op.inputs[i])
@@ -16,16 +18,15 @@ def _const(graph: Graph, op: Op, i: int):
 
 def pad(graph: Graph, op: Op, x: np.ndarray) -> np.ndarray:
     rank = x.ndim
-    pads = _const(graph, op, 1)
-    pads = [int(p) for p in (pads if pads is not None else op.attrs.get("pads", []))]
-    axes = _const(graph, op, 3)
+    pads = [int(p) for p in _const(graph, op, 1, "pads")]
+    axes = None if "pads" in op.attrs else _const(graph, op, 3, "axes")
     if axes is not None:
         full = [0] * (2 * rank)
         for i, ax in enumerate(int(a) % rank for a in axes):
             full[ax], full[ax + rank] = pads[i], pads[i + len(axes)]
         pads = full
-    val = _const(graph, op, 2)
-    val = float(np.asarray(val).reshape(-1)[0]) if val is not None and np.size(val) else float(op.attrs.get("value", 0.0))
+    val = _const(graph, op, 2, "value")
+    val = float(np.asarray(val).reshape(-1)[0]) if val is not None and np.size(val) else 0.0
     begin, end = pads[:rank], pads[rank:]
     x = x[tuple(slice(max(-b, 0), x.shape[i] - max(-e, 0)) for i, (b, e) in enumerate(zip(begin, end)))]
     widths = [(max(b, 0), max(e, 0)) for b, e in zip(begin, end)]
@@ -36,12 +37,10 @@ def pad(graph: Graph, op: Op, x: np.ndarray) -> np.ndarray:
 
 
 def slice_(graph: Graph, op: Op, x: np.ndarray) -> np.ndarray:
-    starts, ends = _const(graph, op, 1), _const(graph, op, 2)
-    if starts is None:
-        starts, ends = op.attrs["starts"], op.attrs["ends"]
-    axes = _const(graph, op, 3)
+    starts, ends = _const(graph, op, 1, "starts"), _const(graph, op, 2, "ends")
+    axes = _const(graph, op, 3, "axes")
     axes = range(len(starts)) if axes is None else axes
-    steps = _const(graph, op, 4)
+    steps = _const(graph, op, 4, "steps")
     steps = [1] * len(starts) if steps is None else steps
     index = [slice(None)] * x.ndim
     for s, e, a, st in zip(np.asarray(starts).tolist(), np.asarray(ends).tolist(),
@@ -110,6 +109,7 @@ def run_simple(graph: Graph, op: Op, v: list, out_shape) -> list[np.ndarray]:
     if k == "Clip":
         lo = v[1] if len(v) > 1 and v[1] is not None else a.get("min", -np.inf)
         hi = v[2] if len(v) > 2 and v[2] is not None else a.get("max", np.inf)
+        lo, hi = (-np.inf if lo is None else lo), (np.inf if hi is None else hi)
         return [np.clip(x, lo, hi)]
     if k == "PRelu":
         slope = v[1]

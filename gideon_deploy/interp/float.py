@@ -128,9 +128,9 @@ def pool(x, op: Op) -> np.ndarray:
 
 
 def resize(graph: Graph, x, op: Op) -> np.ndarray:
-    idx = 1 if op.kind == "Upsample" else 2
-    scales = graph.const(op.inputs[idx]) if len(op.inputs) > idx and op.inputs[idx] else None
-    sizes = graph.const(op.inputs[3]) if len(op.inputs) > 3 and op.inputs[3] else None
+    from ._float_ops import _const
+    scales = _const(graph, op, 1 if op.kind == "Upsample" else 2, "scales")
+    sizes = _const(graph, op, 3, "sizes")
     if sizes is not None and np.size(sizes):
         out_shape = tuple(int(v) for v in np.asarray(sizes).reshape(-1))
     elif scales is not None and np.size(scales):

@@ -1,0 +1,60 @@
+"""The shared real models through the product's quantizer and our int8 interpreter.
+
+Per op, onnxruntime runs that op's QDQ form (quant.qdq.export_qdq of a one-op graph)
+on exactly the int8 inputs our interpreter saw: every output must be within 1 LSB.
+End to end, errors compound through the network, so only the descriptor outputs are
+held to a bound there.
+"""
+from __future__ import annotations
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+
+from conftest import IMAGES, MODELS, SHARED_MODELS
+from gideon_deploy.frontend import load_model
+from gideon_deploy.interp.int8 import dequantize_array, quantize_array, run_int8
+from gideon_deploy.intparams import derive_params
+from gideon_deploy.ir import Graph
+from gideon_deploy.passes import fold_model
+from gideon_deploy.quant.calibrate import calibrate
+from gideon_deploy.quant.qdq import export_qdq
+from gideon_deploy.quant.quantize import quantize_graph
+
+
+def one_op_graph(qg: Graph, op) -> Graph:
+    acts = tuple(n for n in op.inputs if n and qg.tensor(n).data is None)
+    names = {n for n in op.inputs + op.outputs if n}
+    return Graph({n: qg.tensors[n] for n in names}, (op,), acts, tuple(op.outputs), name=op.name)
+
+
+def run_ort_op(qg: Graph, op, values: dict) -> dict:
+    sess = ort.InferenceSession(export_qdq(one_op_graph(qg, op)).SerializeToString(),
+                                providers=["CPUExecutionProvider"])
+    feed = {}
+    for i in sess.get_inputs():
+        v = values[i.name]
+        feed[i.name] = dequantize_array(v, qg.tensor(i.name).quant) if "float" in i.type else v
+    res = sess.run(None, feed)
+    out = {}
+    for o, r in zip(sess.get_outputs(), res):
+        out[o.name] = quantize_array(r, qg.tensor(o.name).quant) if r.dtype.kind == "f" else r
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", SHARED_MODELS)
+def test_every_op_of_real_model_within_one_lsb_of_onnxruntime(shared, model):
+    g = fold_model(load_model(MODELS / model))
+    cal = calibrate(g, IMAGES / "calib", samples=2, quiet=True, keep_inputs=1)
+    qg = quantize_graph(g, cal.ranges)
+    params = derive_params(qg)
+    x = cal.inputs[0][g.inputs[0]]
+    values = run_int8(qg, params, {g.inputs[0]: quantize_array(x, qg.tensor(g.inputs[0]).quant)}, "all")
+    worst, identical, total = 0, 0, 0
+    for op in qg.ops:
+        for name, theirs in run_ort_op(qg, op, values).items():
+            d = np.abs(values[name].astype(np.int64) - theirs.astype(np.int64))
+            assert d.max() <= 1, f"{model}: op {op.name} ({op.kind}) differs by {d.max()} LSB"
+            worst, identical, total = max(worst, int(d.max())), identical + int((d == 0).sum()), total + d.size
+    assert identical / total > 0.97, (model, identical / total)
