@@ -45,6 +45,8 @@ def as_channels(value: np.ndarray, x_shape: tuple[int, ...]) -> np.ndarray | Non
 
 def channel_map(graph: Graph, op: Op) -> tuple[str, np.ndarray, np.ndarray] | None:
     """(x, s, t) when ``op`` computes s * x + t per channel with constant s, t; else None."""
+    if op.attrs.get("clamp") is not None:
+        return None  # a fused activation makes the op non-linear
     if op.kind == "Affine":
         c = graph.tensor(op.inputs[0]).shape[1]
         s, t = (graph.const(n) for n in op.inputs[1:3])
@@ -52,7 +54,7 @@ def channel_map(graph: Graph, op: Op) -> tuple[str, np.ndarray, np.ndarray] | No
             return None
         return op.inputs[0], np.broadcast_to(s.astype(np.float64).reshape(-1), (c,)).copy(), \
             np.broadcast_to(t.astype(np.float64).reshape(-1), (c,)).copy()
-    if op.kind not in ARITH or len(op.inputs) != 2 or op.attrs.get("clamp") is not None:
+    if op.kind not in ARITH or len(op.inputs) != 2:
         return None
     a, b = op.inputs
     const_first = graph.const(a) is not None
