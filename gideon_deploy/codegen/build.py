@@ -36,7 +36,7 @@ def build_host(build: Path, out: Path, layers: bool = False) -> Path:
     """The sanitized debug host runner (guard words on, optionally dumping every layer)."""
     defines = ["-DGD_DEBUG"] + (["-DGD_LAYER_DUMP"] if layers else [])
     cmd = [find_tool("gcc"), *HOST_FLAGS, *defines, f"-I{build}", f"-I{build / 'kernels'}",
-           *map(str, model_sources(build)), "-o", str(out)]
+           *map(str, model_sources(build)), "-o", str(out), "-lm"]
     run_tool(cmd, what="host build")
     return out
 
@@ -53,7 +53,7 @@ def build_qemu(build: Path, out: Path, layers: bool = False) -> Path:
            f"-I{fw}", "-nostdlib", "-nostartfiles", "-T", str(fw / "mps3_an547.ld"),
            f"-Wl,-Map={out.with_suffix('.map')}", "-Wl,--gc-sections",
            str(fw / "startup.c"), str(fw / "semihost.c"), *map(str, model_sources(build)),
-           "-o", str(out), "-lc", "-lgcc"]
+           "-o", str(out), "-lm", "-lc", "-lgcc"]
     run_tool(cmd, what="arm build")
     return out
 

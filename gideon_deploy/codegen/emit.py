@@ -23,6 +23,7 @@ from ..intparams import scale_of, zp_of
 from ..ir import Graph
 from ..paths import templates_dir
 from .bindings import Call, ConstArray, Struct, bind_op
+from .postprocess import DEFAULT_THRESHOLD, keypoint_config
 from .schedule import band_schedule
 
 TEMPLATES = ("gd_model.h", "gd_model.c", "gd_memory_map.h", "gd_weights.h", "gd_weights.c", "gd_section.h")
@@ -69,8 +70,12 @@ class Generated:
 
 
 def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, out_dir: str | Path,
-             cost: Mapping[str, float] | None = None) -> Generated:
-    """Write the C sources of ``qgraph`` to ``out_dir`` (created); ``cost``: op name -> seconds."""
+             cost: Mapping[str, float] | None = None, threshold: float | str = DEFAULT_THRESHOLD) -> Generated:
+    """Write the C sources of ``qgraph`` to ``out_dir`` (created).
+
+    ``cost``: op name -> estimated seconds (call-site comments); ``threshold``: the keypoint
+    score threshold of the C post-processing, a float or "adaptive".
+    """
     out = Path(out_dir)
     (out / "kernels").mkdir(parents=True, exist_ok=True)
     check_int8(qgraph)
@@ -84,6 +89,7 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
     tables = [t for name in plan.order for c in calls[name] for t in c.pointer_tables]
     pools_of = array_pools(qgraph, plan, calls, target)
     ctx = context(qgraph, plan, target, slots, arenas, sites, arrays, structs, tables, layers, pools_of)
+    ctx["kp"] = keypoint_config(qgraph, threshold)
     env = environment()
     files = []
     for name in TEMPLATES:
@@ -94,6 +100,7 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
     files += copy_tree(firmware_dir() / "qemu-mps3-an547", out / "firmware" / "qemu-mps3-an547",
                        "firmware/qemu-mps3-an547", skip=("hello.c",))
     manifest = build_manifest(qgraph, plan, target, slots, arenas, layers, ctx["weights_bytes"])
+    manifest["keypoints"] = ctx["kp"]
     (out / "gd_build.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     files.append("gd_build.json")
     return Generated(out, files, arenas, ctx["weights_bytes"], sum(len(s["lines"]) for s in sites), manifest)

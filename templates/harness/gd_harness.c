@@ -10,6 +10,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "gd_keypoints.h"
 #include "gd_model.h"
 
 #if defined(GD_SEMIHOSTING)
@@ -108,6 +109,40 @@ static void file_name(char *buf, const char *prefix, int a, int b)
     buf[k] = '\0';
 }
 
+#if GD_KP_ENABLED
+static gd_keypoint_t keypoints[GD_KP_TOP_K];
+#if GD_KP_DESC_OUTPUT >= 0
+static float descriptors[GD_KP_TOP_K * GD_KP_DESC_D];
+#endif
+
+/* Keypoints of sample s to kp<s>.bin (int32 x, y, level per point) and desc<s>.bin. */
+static int write_keypoints(int s, int32_t *ema)
+{
+    static const gd_kp_params_t kp = {GD_KP_HEIGHT, GD_KP_WIDTH, GD_KP_OFFSET, GD_KP_RADIUS, GD_KP_BORDER, GD_KP_TOP_K};
+    const int8_t *heat = gd_model_output(GD_KP_HEAT_OUTPUT);
+    char name[48];
+    int32_t level = GD_KP_THRESHOLD_LEVEL, n;
+    if (GD_KP_ADAPTIVE) {
+        *ema = gd_kp_ema(*ema, gd_kp_top_pixel_mean(heat, GD_KP_HEIGHT * GD_KP_WIDTH, GD_KP_ADAPTIVE_K), s == 0);
+        level = *ema;
+    }
+    n = gd_kp_detect(&kp, heat, level, keypoints);
+    file_name(name, "kp", s, -1);
+    if (io_write(name, keypoints, (size_t)n * sizeof(gd_keypoint_t)) != 0) {
+        return -1;
+    }
+#if GD_KP_DESC_OUTPUT >= 0
+    gd_kp_describe(gd_model_output(GD_KP_DESC_OUTPUT), GD_KP_DESC_D, GD_KP_DESC_HC, GD_KP_DESC_WC,
+                   GD_KP_DESC_CELL, GD_KP_DESC_ZERO_POINT, keypoints, n, descriptors);
+    file_name(name, "desc", s, -1);
+    if (io_write(name, descriptors, (size_t)n * GD_KP_DESC_D * sizeof(float)) != 0) {
+        return -1;
+    }
+#endif
+    return 0;
+}
+#endif
+
 static int dump_sample = 0;
 static int dump_enabled = 0;
 static int dump_failed = 0;
@@ -132,6 +167,7 @@ int main(void)
     int32_t cfg[2];
     char name[48];
     int s, i, rc;
+    int32_t ema = 0;
     if (io_read("gd_run.cfg", cfg, sizeof(cfg)) != 0) {
         io_print("harness: cannot read gd_run.cfg\n");
         return 2;
@@ -161,7 +197,14 @@ int main(void)
                 return 2;
             }
         }
+#if GD_KP_ENABLED
+        if (write_keypoints(s, &ema) != 0) {
+            io_print("harness: cannot write the keypoints\n");
+            return 2;
+        }
+#endif
     }
+    (void)ema;
     if (dump_failed) {
         return 2;
     }

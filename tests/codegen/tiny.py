@@ -25,7 +25,7 @@ def conv_node(name, x, y, w_shape, rng, inits, stride=1, pad=1, group=1, bias=Tr
 
 
 def tiny_onnx(seed: int = 0, h: int = 16, w: int = 24) -> onnx.ModelProto:
-    """image 1x2xHxW -> conv3x3 relu -> maxpool2 -> conv3x3 relu -> [score head: conv1x1 sigmoid,
+    """image 1x2xHxW -> conv3x3 relu -> maxpool2 -> [score head at full resolution: conv1x1 sigmoid on the first conv; after maxpool2 -> conv3x3 relu ->
     descriptor head: depthwise3x3 + add(residual) -> conv1x1 -> L2 norm over channels]."""
     rng = np.random.default_rng(seed)
     inits: list = []
@@ -35,7 +35,7 @@ def tiny_onnx(seed: int = 0, h: int = 16, w: int = 24) -> onnx.ModelProto:
         helper.make_node("MaxPool", ["r1"], ["p1"], name="pool1", kernel_shape=[2, 2], strides=[2, 2]),
         conv_node("c2", "p1", "c2o", (8, 8, 3, 3), rng, inits),
         helper.make_node("Relu", ["c2o"], ["r2"], name="relu2"),
-        conv_node("s1", "r2", "s1o", (1, 8, 1, 1), rng, inits, pad=0),
+        conv_node("s1", "r1", "s1o", (1, 8, 1, 1), rng, inits, pad=0),
         helper.make_node("Sigmoid", ["s1o"], ["score"], name="sigmoid"),
         conv_node("dw", "r2", "dwo", (8, 1, 3, 3), rng, inits, group=8),
         helper.make_node("Add", ["dwo", "r2"], ["res"], name="residual"),

@@ -1,0 +1,108 @@
+"""Keypoint post-processing in the generated C, checked against eval/keypoints.py.
+
+``keypoint_config`` finds the heatmap output (1x1xHxW at the input's resolution) and the
+descriptor output (1xDxHcxWc with H = cell*Hc, W = cell*Wc; cell 1 = dense) of a model and
+fixes the parameters the C uses (gd_model.h GD_KP_*): NMS radius 4, border 4, top-K, a
+fixed threshold (as a level, ``threshold_level``) or the adaptive EMA. ``compare_keypoints``
+runs the Python specification on the interpreter's outputs and demands the C's keypoints
+(x, y, level) and descriptors (float32) bit for bit.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import VerificationMismatchError
+from ..eval import keypoints as K
+from ..intparams import scale_of, zp_of
+from ..ir import Graph
+
+TOP_K = 256
+DEFAULT_THRESHOLD = 0.005
+
+
+def disabled() -> dict[str, Any]:
+    return {"enabled": 0, "heat_output": 0, "height": 1, "width": 1, "offset": 0, "radius": K.NMS_RADIUS,
+            "border": K.BORDER, "top_k": 1, "adaptive": 0, "adaptive_k": 1, "threshold_level": 0,
+            "threshold": "none", "desc_output": -1, "desc_d": 1, "desc_hc": 1, "desc_wc": 1,
+            "desc_cell": 1, "desc_zp": 0}
+
+
+def keypoint_config(g: Graph, threshold: float | str = DEFAULT_THRESHOLD, top_k: int = TOP_K) -> dict[str, Any]:
+    """The GD_KP_* parameters of this model, or a disabled config when it has no heatmap."""
+    shape = g.tensor(g.inputs[0]).shape
+    if len(shape) != 4:
+        return disabled()
+    h, w = shape[2], shape[3]
+    outs = [g.tensor(n) for n in g.outputs]
+    heat = next((i for i, t in enumerate(outs) if tuple(t.shape) == (1, 1, h, w)), None)
+    if heat is None:
+        return disabled()
+    cfg = disabled()
+    q = outs[heat].quant
+    smap = K.ScoreMap(np.zeros((1, 1), np.int32), scale_of(q), zp_of(q) + 128)
+    cfg.update(enabled=1, heat_output=heat, height=h, width=w, offset=zp_of(q) + 128, top_k=top_k,
+               adaptive_k=max(1, h * w // K.ADAPTIVE_CELL))
+    if threshold == "adaptive":
+        cfg.update(adaptive=1, threshold="adaptive")
+    else:
+        cfg.update(threshold_level=K.threshold_level(float(threshold), smap), threshold=str(threshold))
+    for i, t in enumerate(outs):
+        if i == heat or len(t.shape) != 4 or t.shape[0] != 1:
+            continue
+        d, hc, wc = t.shape[1:]
+        if h % hc == 0 and w % wc == 0 and h // hc == w // wc:
+            cfg.update(desc_output=i, desc_d=d, desc_hc=hc, desc_wc=wc, desc_cell=h // hc,
+                       desc_zp=zp_of(t.quant))
+            break
+    return cfg
+
+
+def expected_keypoints(cfg: dict, outputs: list[np.ndarray], ema: int | None):
+    """(keypoints, descriptors or None, new ema) by eval/keypoints.py for one frame."""
+    heat = np.asarray(outputs[cfg["heat_output"]]).reshape(cfg["height"], cfg["width"])
+    levels = heat.astype(np.int32) + 128
+    smap = K.ScoreMap(levels, 1.0, cfg["offset"])
+    if cfg["adaptive"]:
+        ema = K.ema_update(ema, K.top_pixel_mean(levels))
+        min_level = ema
+    else:
+        min_level = cfg["threshold_level"]
+    kps = K.detect_keypoints(smap, min_level, radius=cfg["radius"], border=cfg["border"], top_k=cfg["top_k"])
+    desc = None
+    if cfg["desc_output"] >= 0:
+        d = np.asarray(outputs[cfg["desc_output"]]).reshape(cfg["desc_d"], cfg["desc_hc"], cfg["desc_wc"])
+        desc = K.sample_descriptors(d.astype(np.int64) - cfg["desc_zp"], kps, (cfg["height"], cfg["width"]))
+    return kps, desc, ema
+
+
+def compare_keypoints(build: Path, qgraph: Graph, refs: list[dict], work: Path, samples: int,
+                      platform: str) -> int:
+    """Compare the C keypoints/descriptors of every sample; returns the number of keypoints checked."""
+    cfg = json.loads((build / "gd_build.json").read_text()).get("keypoints", disabled())
+    if not cfg["enabled"]:
+        return 0
+    ema, total = None, 0
+    for s in range(samples):
+        outs = [refs[s][n] for n in qgraph.outputs]
+        kps, desc, ema = expected_keypoints(cfg, outs, ema)
+        got = np.fromfile(work / f"kp{s}.bin", dtype="<i4").reshape(-1, 3)
+        want = np.stack([kps.xs, kps.ys, kps.levels], axis=1).astype(np.int32) if len(kps) else np.zeros((0, 3), np.int32)
+        if got.shape != want.shape or not np.array_equal(got, want):
+            n = min(len(got), len(want))
+            bad = next((i for i in range(n) if not np.array_equal(got[i], want[i])), n)
+            raise VerificationMismatchError(
+                f"{platform}, input {s}: keypoints differ: C found {len(got)}, Python {len(want)}; first "
+                f"difference at rank {bad}: C {got[bad].tolist() if bad < len(got) else None}, "
+                f"Python {want[bad].tolist() if bad < len(want) else None}")
+        if desc is not None:
+            got_d = np.fromfile(work / f"desc{s}.bin", dtype="<f4").reshape(desc.shape)
+            if not np.array_equal(got_d.view(np.uint32), desc.astype(np.float32).view(np.uint32)):
+                i = int(np.flatnonzero(got_d.view(np.uint32) != desc.view(np.uint32))[0])
+                raise VerificationMismatchError(f"{platform}, input {s}: descriptor value {i} differs: "
+                                                f"C {got_d.ravel()[i]!r}, Python {desc.ravel()[i]!r}")
+        total += len(kps)
+    return total
