@@ -226,6 +226,7 @@ def _walk(order, opset: int, tensors: dict[str, Tensor], source: str) -> list[Op
             tensors[node.output[0]] = _const_tensor(node.output[0], _constant_value(node, source),
                                                     f"{source}: Constant node {name!r}")
             continue
+        _check_arity(node, name, opset, source)
         ctx = NodeCtx(node, name, opset, tensors, ops, names, static)
         start = len(ops)
         try:
@@ -241,6 +242,22 @@ def _walk(order, opset: int, tensors: dict[str, Tensor], source: str) -> list[Op
             f"{source}: {len(unsupported)} unsupported node(s):\n  " + "\n  ".join(unsupported)
             + "\nsupported ops: " + ", ".join(SUPPORTED_OPS))
     return ops
+
+
+def _check_arity(node: onnx.NodeProto, name: str, opset: int, source: str) -> None:
+    """Input and output counts within the ONNX schema of the node's opset."""
+    try:
+        schema = onnx.defs.get_schema(node.op_type, opset, "")
+    except Exception:  # noqa: BLE001 - no schema at this opset
+        raise BadInputError(f"{source}: node {name!r}: {node.op_type} does not exist in opset {opset}") from None
+    n_in = len(node.input)
+    while n_in and not node.input[n_in - 1]:
+        n_in -= 1
+    if not schema.min_input <= n_in or len(node.input) > schema.max_input or \
+            not schema.min_output <= len(node.output) <= schema.max_output:
+        raise BadInputError(f"{source}: node {name!r} ({node.op_type}) has {n_in} inputs and {len(node.output)} "
+                            f"outputs; opset {opset} allows {schema.min_input}..{schema.max_input} inputs and "
+                            f"{schema.min_output}..{schema.max_output} outputs")
 
 
 def _run_handler(ctx: NodeCtx, source: str, fold) -> None:

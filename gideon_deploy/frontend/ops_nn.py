@@ -117,6 +117,8 @@ def _pool(ctx: NodeCtx, kind: str) -> None:
     strides, dilations, pads = _spatial_attrs(ctx, kernel)
     ceil_mode = int(ctx.attr("ceil_mode", 0))
     n = len(kernel)
+    if any(pads[i] >= kernel[i] or pads[n + i] >= kernel[i] for i in range(n)):
+        raise Unsupported(f"pads {pads} must be smaller than the kernel {kernel}")
     out = [window_out(x[2 + i], kernel[i], strides[i], dilations[i], pads[i] + pads[n + i], ceil_mode, pads[i])
            for i in range(n)]
     attrs = dict(kernel_shape=tuple(kernel), strides=tuple(strides), pads=tuple(pads), ceil_mode=ceil_mode)

@@ -176,3 +176,16 @@ def test_cli_exit_codes(tmp_path):
     result = runner.invoke(main, ["inspect", dynamic, "--input-shape", "image=1,1,32,48"])
     assert result.exit_code == EXIT_OK, result.output
     assert "1x1x32x48" in result.output
+
+
+def test_wrong_input_count():
+    model = make_model([N("Relu", ["x", "x"], ["y"], name="relu2")], [("x", [1, 4])], [("y", None)])
+    with pytest.raises(BadInputError, match="relu2.*2 inputs"):
+        load_proto(model)
+
+
+def test_pool_pads_not_smaller_than_kernel():
+    model = make_model([N("MaxPool", ["x"], ["y"], kernel_shape=[2, 2], pads=[2, 0, 0, 0], name="mp")],
+                       [("x", [1, 1, 4, 4])], [("y", None)])
+    with pytest.raises(UnsupportedModelError, match="mp: MaxPool.*smaller than the kernel"):
+        load_proto(model)
