@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     ap.add_argument("--calib", default=str(SHARED / "images" / "train"))
     ap.add_argument("--threshold", default="adaptive")
     ap.add_argument("--no-int8", action="store_true", help="leave out our int8 row")
-    ap.add_argument("--limit", type=int, default=None, help="synthetic: first N photos only")
+    ap.add_argument("--limit", type=int, default=None, help="synthetic: N photos evenly spaced in name order")
     ap.add_argument("--out", default="/tmp/gideon-eval")
     args = ap.parse_args(argv)
     out = Path(args.out)

@@ -16,7 +16,7 @@ from .options import input_shape_option, parse_input_shapes
 @click.option("--pairs", type=click.Path(file_okay=False), help="Folders of 1.png, k.png and H_1_k.")
 @click.option("--synthetic", type=click.Path(), help="Photos (a folder) for seeded synthetic pairs.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the synthetic pairs.")
-@click.option("--limit", type=int, help="--synthetic: use only the first N photos (sorted by name).")
+@click.option("--limit", type=int, help="--synthetic: use N photos evenly spaced in name order.")
 @click.option("--int8", "int8", metavar="QDQ_OR_CALIB",
               help="The int8 row: a QDQ .onnx, or a folder of calibration images to quantize with.")
 @click.option("--threshold", default="adaptive", show_default=True,

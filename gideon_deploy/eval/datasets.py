@@ -272,14 +272,20 @@ def synthetic_pair(img: np.ndarray, kind: str, rng: np.random.Generator) -> tupl
 
 def synthetic_sequences(images: Path | str, seed: int = 0, size: tuple[int, int] = SYNTHETIC_SIZE,
                         limit: int | None = None) -> Dataset:
-    """One viewpoint and one illumination pair per photo (the first ``limit``), deterministic for a seed."""
+    """One viewpoint and one illumination pair per photo, deterministic for a seed.
+
+    ``limit`` N keeps N photos evenly spaced in name order (photo ``floor(j * n / N)``
+    for j < N); each keeps the generator of its index in the full list.
+    """
     files = list_images(images)
+    picked = range(len(files))
     if limit is not None:
         if limit <= 0:
             raise BadInputError(f"--limit must be positive, got {limit}")
-        files = files[:limit]
+        picked = sorted({j * len(files) // limit for j in range(min(limit, len(files)))})
     seqs: list[Sequence] = []
-    for i, path in enumerate(files):
+    for i in picked:
+        path = files[i]
         base = crop_resize(read_image(path), size)
         for kind in (ILLUMINATION, VIEWPOINT):
             rng = np.random.default_rng([seed, i, 0 if kind == ILLUMINATION else 1])

@@ -144,3 +144,15 @@ def test_synthetic_pairs_are_consistent_with_their_homography(tmp_path):
 def test_synthetic_rejects_empty_folder(tmp_path):
     with pytest.raises(BadInputError, match="no images"):
         ds.synthetic_sequences(tmp_path)
+
+
+def test_synthetic_limit_picks_evenly_and_keeps_generators(tmp_path):
+    photos = _some_photos(tmp_path, 3)
+    full = ds.synthetic_sequences(photos, seed=1)
+    part = ds.synthetic_sequences(photos, seed=1, limit=2)
+    assert [s.name for s in part.sequences] == ["i_p0", "v_p0", "i_p1", "v_p1"]
+    for a, b in zip(part.sequences, full.sequences):
+        np.testing.assert_array_equal(a.homographies[0], b.homographies[0])
+        np.testing.assert_array_equal(a.images()[1], b.images()[1])
+    with pytest.raises(BadInputError, match="limit"):
+        ds.synthetic_sequences(photos, limit=0)
