@@ -72,7 +72,7 @@ def main(argv=None) -> int:
                                threshold=args.threshold, ort_int8=True, calib=args.calib, details=True,
                                progress=lambda m, mo=model, n=name: print(f"[{mo} {n}] {m}", file=sys.stderr))
             except Exception as exc:  # noqa: BLE001 - record why the int8 row is missing
-                print(f"[{model} {name}] int8 failed: {getattr(exc, "message", exc)}; float32/ORT/ORB only", file=sys.stderr)
+                print(f"[{model} {name}] int8 failed: {getattr(exc, 'message', exc)}; float32/ORT/ORB only", file=sys.stderr)
                 res = evaluate(path, data, int8=None, threshold=args.threshold, ort_int8=True,
                                calib=args.calib, details=True)
                 res["int8_error"] = str(getattr(exc, "message", exc))
