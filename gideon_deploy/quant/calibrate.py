@@ -1,0 +1,124 @@
+"""Calibration: run the float graph image by image and feed every activation to an observer.
+
+For each calibration sample the float graph runs once (``frontend.run_float``,
+asking for every float activation tensor); each tensor's values update that
+tensor's observer and are dropped. Memory is one sample's activations plus the
+observers' bounded state (two floats, or a histogram of at most 2048 bins).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..errors import BadInputError, UnsupportedModelError
+from ..ir import Graph
+from .data import (IMAGE_SUFFIXES, Preprocess, count_samples, default_preprocess, iter_calibration,
+                   list_samples)
+from .observers import Observer, make_observer
+
+FLOAT_DTYPES = ("float32", "float64")
+
+
+@dataclass
+class Calibration:
+    """Per-tensor ranges chosen by the observer, beside the exact observed [min, max]."""
+
+    ranges: dict[str, tuple[float, float]]
+    observed: dict[str, tuple[float, float]]
+    observer: str
+    samples: int
+    preprocess: str
+    seconds: float = 0.0
+    inputs: list[dict[str, np.ndarray]] = field(default_factory=list)  # kept for the report
+
+
+def float_activations(graph: Graph) -> list[str]:
+    """Names of the non-constant float tensors (graph inputs and op outputs)."""
+    return [t.name for t in graph.activations() if t.dtype in FLOAT_DTYPES]
+
+
+def input_shape(graph: Graph) -> tuple[int, ...]:
+    if len(graph.inputs) != 1:
+        raise UnsupportedModelError(
+            f"calibration from a folder supports one model input; {graph.name!r} has "
+            f"{len(graph.inputs)} ({', '.join(graph.inputs)})")
+    return tuple(graph.tensor(graph.inputs[0]).shape)
+
+
+class Progress:
+    """A one-line progress bar on stderr, only when it is a terminal and not quiet."""
+
+    def __init__(self, total: int | None, label: str, quiet: bool = False):
+        self.total, self.label, self.done = total, label, 0
+        self.enabled = (not quiet) and sys.stderr.isatty()
+
+    def step(self) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        if self.total:
+            filled = int(30 * self.done / self.total)
+            bar = "#" * filled + "." * (30 - filled)
+            sys.stderr.write(f"\r{self.label} [{bar}] {self.done}/{self.total}")
+        else:
+            sys.stderr.write(f"\r{self.label} {self.done}")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.done:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _default_runner() -> Callable:
+    from ..frontend import run_float
+
+    return run_float
+
+
+def calibrate(graph: Graph, source: str | Path, observer: str = "minmax", samples: int | None = None,
+              preprocess: Preprocess | None = None, quiet: bool = False,
+              runner: Callable | None = None, keep_inputs: int = 0,
+              observer_options: Mapping | None = None) -> Calibration:
+    """Observe every float activation of ``graph`` over the calibration data.
+
+    ``runner(graph, inputs, outputs)`` returns a dict of arrays (default
+    frontend.run_float). ``keep_inputs`` keeps that many preprocessed inputs
+    for the quantization report (they are small: one image each).
+    """
+    if samples is not None and samples <= 0:
+        raise BadInputError(f"--samples must be positive, got {samples}")
+    run = runner or _default_runner()
+    shape = input_shape(graph)
+    has_images = any(p.suffix.lower() in IMAGE_SUFFIXES for p in list_samples(source))
+    pre = preprocess or (default_preprocess(shape) if has_images else None)
+    names = float_activations(graph)
+    observers: dict[str, Observer] = {n: make_observer(observer, **dict(observer_options or {}))
+                                      for n in names}
+    progress = Progress(count_samples(source, samples), "calibrating", quiet)
+    kept: list[dict[str, np.ndarray]] = []
+    count = 0
+    start = time.perf_counter()
+    for x in iter_calibration(source, shape, pre, samples):
+        feed = {graph.inputs[0]: x}
+        values = run(graph, feed, names)
+        for name in names:
+            observers[name].update(values[name])
+        if len(kept) < keep_inputs:
+            kept.append(feed)
+        del values
+        count += 1
+        progress.step()
+    progress.close()
+    seconds = time.perf_counter() - start
+    return Calibration(
+        ranges={n: o.range() for n, o in observers.items()},
+        observed={n: o.observed() for n, o in observers.items()},
+        observer=observer, samples=count,
+        preprocess=pre.describe() if pre is not None else "arrays used as given",
+        seconds=seconds, inputs=kept)

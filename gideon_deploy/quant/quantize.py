@@ -1,0 +1,236 @@
+"""Choose quantization parameters: folded float IR + activation ranges -> quantized IR.
+
+The scheme (what the STM32N6 NPU accepts, ../shared/design/ARCHITECTURE.md):
+
+- activations: int8 asymmetric per tensor. For a range [lo, hi] (widened to
+  contain 0, intersected with the producer's fused ``clamp``, so a ReLU output
+  starts at 0 and gets zero point -128):
+      scale = (hi - lo) / 255,   zp = clip(round(-128 - lo / scale), -128, 127)
+  A degenerate range (hi == lo == 0) gets scale 1/255.
+- weights of Conv / ConvTranspose / Gemm / MatMul: int8 symmetric per output
+  channel, scale_c = max|w_c| / 127, q = clip(round(w / scale_c), -127, 127), zp 0.
+  Output channel axis: 0 for Conv and Gemm with transB=1, 1 for ConvTranspose
+  and for Gemm (transB=0) / MatMul weights [K, N]. Gemm's alpha and beta are
+  folded into the weights and bias.
+- bias: int32, scale s_in * s_w[c] (float32 product), zp 0, q = round(b / scale).
+- every other constant stays as it is: Affine scale/bias, PRelu slopes and
+  constant operands of Add/Sub/Mul/Div stay float32 (intparams.derive_params
+  quantizes them, see its docstring); shapes, Resize scales, indices, pads too.
+- consistent scales: a pass-through op (MaxPool, AveragePool, Reshape, Flatten,
+  Squeeze, Unsqueeze, Transpose, DepthToSpace, SpaceToDepth, Slice, Gather,
+  Pad, Identity, Resize, Split, standalone Relu/Clip) gives its output the
+  quantization of its input, and a Concat gives all its inputs and its output
+  one quantization; these tensors are grouped (union-find) and each group's
+  range is the union of its members' ranges. Residual Add/Sub/Mul keep separate
+  input and output scales: the integer kernel rescales each input.
+- Sigmoid / HardSigmoid / Softmax / Tanh / L2Norm outputs are calibrated like
+  any tensor by default (better resolution: a score map rarely reaches 1).
+  ``fixed_nonlinear=True`` gives TFLite's fixed choices instead: scale 1/256,
+  zp -128 for Sigmoid, HardSigmoid and Softmax; scale 1/128, zp 0 for Tanh and L2Norm.
+- no bias correction (not implemented).
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from ..errors import BadInputError, UnsupportedModelError
+from ..ir import Graph, Op, QuantInfo, Tensor
+
+INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
+PASS_THROUGH = {"MaxPool", "AveragePool", "Reshape", "Flatten", "Squeeze", "Unsqueeze", "Transpose",
+                "DepthToSpace", "SpaceToDepth", "Slice", "Gather", "Pad", "Identity", "Resize",
+                "Split", "Relu", "Clip", "Expand", "Tile"}
+FIXED_OUTPUT = {"Sigmoid": (1 / 256, -128), "HardSigmoid": (1 / 256, -128), "Softmax": (1 / 256, -128),
+                "Tanh": (1 / 128, 0), "L2Norm": (1 / 128, 0)}
+WEIGHTED = {"Conv", "ConvTranspose", "Gemm", "MatMul"}
+FLOAT = ("float32", "float64")
+
+
+def activation_qparams(lo: float, hi: float) -> tuple[np.float32, np.int8]:
+    """(scale, zero_point) of the int8 grid over [lo, hi] (the range is widened to contain 0)."""
+    lo, hi = min(float(lo), 0.0), max(float(hi), 0.0)
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise BadInputError(f"activation range [{lo}, {hi}] is not finite")
+    scale = np.float32((hi - lo) / 255.0) if hi > lo else np.float32(1 / 255)
+    if scale == 0:
+        scale = np.float32(1 / 255)
+    zp = int(np.clip(round(-128.0 - lo / float(scale)), -128, 127))
+    return scale, np.int8(zp)
+
+
+def activation_quant(lo: float, hi: float) -> QuantInfo:
+    scale, zp = activation_qparams(lo, hi)
+    return QuantInfo(np.array(scale, dtype=np.float32), np.array(zp, dtype=np.int8), None, "int8")
+
+
+def quantize_weight(w: np.ndarray, axis: int) -> tuple[np.ndarray, QuantInfo]:
+    """Symmetric per-channel int8 along ``axis``: (int8 data, QuantInfo)."""
+    w = np.asarray(w, dtype=np.float64)
+    moved = np.moveaxis(w, axis, 0).reshape(w.shape[axis], -1)
+    absmax = np.abs(moved).max(axis=1) if moved.size else np.zeros(w.shape[axis])
+    scale = (absmax / 127.0).astype(np.float32)
+    positive = scale[scale > 0]
+    scale[scale == 0] = positive.min() if positive.size else np.float32(1 / 127)
+    shape = [1] * w.ndim
+    shape[axis] = -1
+    q = np.clip(np.round(w / scale.astype(np.float64).reshape(shape)), -127, 127).astype(np.int8)
+    return q, QuantInfo(scale, np.zeros(scale.shape, dtype=np.int8), axis, "int8")
+
+
+def quantize_bias(b: np.ndarray, s_in: np.ndarray, s_w: np.ndarray) -> tuple[np.ndarray, QuantInfo]:
+    """int32 bias with scale s_in * s_w (per output channel), zero point 0."""
+    scale = (np.float32(s_in) * np.asarray(s_w, dtype=np.float32)).astype(np.float32)
+    b = np.asarray(b, dtype=np.float64).reshape(-1)
+    scale = np.broadcast_to(scale, b.shape).astype(np.float32)
+    q = np.clip(np.round(b / scale.astype(np.float64)), INT32_MIN, INT32_MAX).astype(np.int32)
+    return q, QuantInfo(scale, np.zeros(scale.shape, dtype=np.int32), 0, "int32")
+
+
+def weight_axis(op: Op, weight: Tensor) -> int:
+    if op.kind == "Conv":
+        return 0
+    if op.kind == "ConvTranspose":
+        return 1
+    if op.kind == "Gemm":
+        return 0 if op.attrs.get("transB", 0) else 1
+    return weight.data.ndim - 1  # MatMul: [.., K, N]
+
+
+class _Groups:
+    """Union-find over tensor names that must share one quantization."""
+
+    def __init__(self):
+        self.parent: dict[str, str] = {}
+
+    def find(self, a: str) -> str:
+        self.parent.setdefault(a, a)
+        while self.parent[a] != a:
+            self.parent[a] = self.parent[self.parent[a]]
+            a = self.parent[a]
+        return a
+
+    def union(self, a: str, b: str) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.parent[rb] = ra
+
+
+def _is_activation(graph: Graph, name: str) -> bool:
+    t = graph.tensors.get(name)
+    return bool(name) and t is not None and not t.is_const and t.dtype in FLOAT
+
+
+def _clamped_range(op: Op | None, rng: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = min(rng[0], 0.0), max(rng[1], 0.0)
+    if op is not None and "clamp" in op.attrs:
+        c_lo, c_hi = (float(v) for v in op.attrs["clamp"])
+        lo, hi = max(lo, min(c_lo, 0.0)), min(hi, max(c_hi, 0.0))
+    return lo, hi
+
+
+def choose_activation_quant(graph: Graph, ranges: Mapping[str, tuple[float, float]],
+                            fixed_nonlinear: bool = False) -> dict[str, QuantInfo]:
+    """QuantInfo for every float activation, with pass-through and Concat groups."""
+    producers = graph.producers()
+    names = [t.name for t in graph.activations() if t.dtype in FLOAT]
+    missing = [n for n in names if n not in ranges]
+    if missing:
+        raise BadInputError(f"no calibrated range for tensor(s) {', '.join(missing[:5])}: "
+                            "calibrate the same (folded) graph you quantize")
+    groups = _Groups()
+    for op in graph.ops:
+        data_in = [n for n in op.inputs if _is_activation(graph, n)]
+        outs = [n for n in op.outputs if _is_activation(graph, n)]
+        if op.kind in PASS_THROUGH and data_in and outs and "clamp" not in op.attrs:
+            for o in outs:
+                groups.union(data_in[0], o)
+        elif op.kind == "Concat" and outs:
+            for n in data_in:
+                groups.union(outs[0], n)
+    span: dict[str, tuple[float, float]] = {}
+    fixed: dict[str, tuple[float, int]] = {}
+    for n in names:
+        root = groups.find(n)
+        lo, hi = _clamped_range(producers.get(n), ranges[n])
+        if root in span:
+            lo, hi = min(lo, span[root][0]), max(hi, span[root][1])
+        span[root] = (lo, hi)
+        op = producers.get(n)
+        if fixed_nonlinear and op is not None and op.kind in FIXED_OUTPUT:
+            fixed.setdefault(root, FIXED_OUTPUT[op.kind])
+    result: dict[str, QuantInfo] = {}
+    for n in names:
+        root = groups.find(n)
+        if root in fixed:
+            s, z = fixed[root]
+            result[n] = QuantInfo(np.array(s, np.float32), np.array(z, np.int8), None, "int8")
+        else:
+            result[n] = activation_quant(*span[root])
+    return result
+
+
+def _quantize_weighted(op: Op, graph: Graph, quants: dict[str, QuantInfo], out: dict[str, Tensor]) -> Op:
+    if len(op.inputs) < 2 or not graph.tensor(op.inputs[1]).is_const:
+        raise UnsupportedModelError(f"{op.kind} {op.name!r}: its weight {op.inputs[1] if len(op.inputs) > 1 else '?'} "
+                                    "is not a constant; only constant weights can be quantized")
+    x, w_name = op.inputs[0], op.inputs[1]
+    if x not in quants:
+        raise UnsupportedModelError(f"{op.kind} {op.name!r}: input {x!r} is not a float activation")
+    w = graph.tensor(w_name)
+    attrs = dict(op.attrs)
+    data = np.asarray(w.data, dtype=np.float64)
+    bias = graph.tensor(op.inputs[2]).data if len(op.inputs) > 2 and op.inputs[2] else None
+    if op.kind == "Gemm":
+        data = data * float(attrs.get("alpha", 1.0))
+        if bias is not None:
+            bias = np.asarray(bias, dtype=np.float64) * float(attrs.get("beta", 1.0))
+        attrs["alpha"], attrs["beta"] = 1.0, 1.0
+    axis = weight_axis(op, w)
+    q, wq = quantize_weight(data, axis)
+    out[w_name] = w.replace(data=q, dtype="int8", quant=wq)
+    if bias is not None:
+        s_w = wq.scale
+        if op.kind == "ConvTranspose" and int(op.attrs.get("group", 1)) > 1:
+            s_w = np.tile(s_w, int(op.attrs["group"]))
+        n_out = np.size(bias)
+        if s_w.size != n_out:
+            raise UnsupportedModelError(f"{op.kind} {op.name!r}: bias has {n_out} values but the "
+                                        f"weight has {s_w.size} output channels")
+        bq, bquant = quantize_bias(np.asarray(bias).reshape(-1), quants[x].scale, s_w)
+        b = graph.tensor(op.inputs[2])
+        out[b.name] = b.replace(data=bq.reshape(b.shape), dtype="int32", quant=bquant)
+    return op.replace(attrs=attrs)
+
+
+def _check_shared_weights(graph: Graph) -> None:
+    uses: dict[str, str] = {}
+    for op in graph.ops:
+        if op.kind in WEIGHTED:
+            for name in op.inputs[1:3]:
+                if name and name in uses:
+                    raise UnsupportedModelError(
+                        f"constant {name!r} is the weight or bias of both {uses[name]!r} and {op.name!r}; "
+                        "shared weights are not supported (duplicate the initializer)")
+                if name:
+                    uses[name] = op.name
+
+
+def quantize_graph(graph: Graph, ranges: Mapping[str, tuple[float, float]],
+                   fixed_nonlinear: bool = False) -> Graph:
+    """The quantized graph: same ops, int8 activations, int8/int32 constants with QuantInfo."""
+    _check_shared_weights(graph)
+    quants = choose_activation_quant(graph, ranges, fixed_nonlinear)
+    new: dict[str, Tensor] = {}
+    ops = []
+    for op in graph.ops:
+        if op.kind in WEIGHTED and len(op.inputs) > 1 and graph.tensor(op.inputs[1]).is_const:
+            op = _quantize_weighted(op, graph, quants, new)
+        ops.append(op)
+    for name, quant in quants.items():
+        new[name] = graph.tensor(name).replace(dtype="int8", quant=quant)
+    metadata = dict(graph.metadata)
+    metadata["quantized"] = "int8"
+    return graph.replace(tensors={**graph.tensors, **new}, ops=ops, metadata=metadata)
