@@ -11,6 +11,7 @@ MODULES = [
     "fold",
     "eval",
     "inspect",
+    "run",
 ]
 
 
