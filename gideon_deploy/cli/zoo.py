@@ -44,7 +44,8 @@ def export_cmd(name: str, output: str, adaptive_threshold: float | None, **optio
                f"({fig['int8_weight_bytes']:,} B = int8 conv weights + int32 biases)")
     click.echo(f"  MACs {fig['macs'] / 1e6:.1f} M")
     click.echo(f"  largest activation {fig['largest_activation_bytes'] / 1024:.1f} KB int8 "
-               f"({fig['largest_activation']})")
+               f"({fig['largest_activation']}); peak live {fig['peak_live_bytes'] / 1024:.1f} KB "
+               "int8 in ONNX node order")
 
 
 def register(group: click.Group) -> None:

@@ -14,6 +14,10 @@
 - ``largest_activation``: the largest non-constant tensor of the exported ONNX
   graph (input, outputs and every intermediate value, shapes from ONNX shape
   inference) in elements = int8 bytes.
+- ``peak_live_bytes``: the most int8 bytes alive at once when the ONNX nodes
+  run in file order, each tensor alive from its producer to its last consumer
+  (graph outputs to the end), nothing computed in place. A rough upper figure;
+  the planner's order and tiling give the real peak.
 """
 from __future__ import annotations
 
@@ -71,10 +75,40 @@ def activation_figures(proto: onnx.ModelProto) -> dict:
             continue  # shape arithmetic, not a feature map
         if size > best_size:
             best_name, best_size = vi.name, size
-    return {"largest_activation": best_name, "largest_activation_bytes": best_size}
+    return {"largest_activation": best_name, "largest_activation_bytes": best_size,
+            "peak_live_bytes": _peak_live(graph, sizes_by_name(graph, consts))}
+
+
+def sizes_by_name(graph: onnx.GraphProto, consts: set[str]) -> dict[str, int]:
+    sizes = {}
+    for vi in list(graph.input) + list(graph.value_info) + list(graph.output):
+        tt = vi.type.tensor_type
+        if vi.name in consts or tt.elem_type in (onnx.TensorProto.INT64, onnx.TensorProto.INT32):
+            continue
+        dims = [d.dim_value for d in tt.shape.dim]
+        if dims and all(d > 0 for d in dims):
+            sizes[vi.name] = math.prod(dims)
+    return sizes
+
+
+def _peak_live(graph: onnx.GraphProto, sizes: dict[str, int]) -> int:
+    last_use = {}
+    for i, node in enumerate(graph.node):
+        for name in node.input:
+            last_use[name] = i
+    for out in graph.output:
+        last_use[out.name] = len(graph.node)
+    live = {i.name for i in graph.input if i.name in sizes}
+    peak = sum(sizes[n] for n in live)
+    for i, node in enumerate(graph.node):
+        live |= {o for o in node.output if o in sizes}
+        peak = max(peak, sum(sizes[n] for n in live))
+        live = {n for n in live if last_use.get(n, -1) > i}
+    return peak
 
 
 def format_figures(fig: dict) -> str:
     return (f"params {fig['params']:,}, int8 weights {fig['int8_weight_bytes'] / 1024:.2f} KB "
             f"({fig['int8_weight_bytes']:,} B), MACs {fig['macs'] / 1e6:.1f} M, largest activation "
-            f"{fig['largest_activation_bytes'] / 1024:.1f} KB int8 ({fig['largest_activation']})")
+            f"{fig['largest_activation_bytes'] / 1024:.1f} KB int8 ({fig['largest_activation']}), "
+            f"peak live {fig['peak_live_bytes'] / 1024:.1f} KB int8 in ONNX order")

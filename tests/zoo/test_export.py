@@ -144,6 +144,8 @@ def test_default_gideon_weight_size_and_macs():
     assert 550 * 1024 <= fig["int8_weight_bytes"] <= 650 * 1000  # 550..650 KB in either unit
     # The stem reaches 1/8 at once: the largest tensor is its first output, 16 x H/2 x W/2.
     assert fig["largest_activation_bytes"] == 16 * 96 * 128 < 827 * 1024
+    # In file order without in-place ops the peak is that tensor and the affine Mul's copy of it.
+    assert fig["peak_live_bytes"] == 2 * 16 * 96 * 128
 
 
 def test_superpoint_macs_by_hand():
@@ -159,6 +161,7 @@ def test_superpoint_macs_by_hand():
     assert onnx_conv_figures(onnx.load_from_string(data))[1] == by_hand
     assert fig["params"] == params == 1_300_865
     assert fig["largest_activation_bytes"] == 64 * h * w
+    assert fig["peak_live_bytes"] == 2 * 64 * h * w  # conv1a's output and its ReLU
 
 
 def test_norm_statistics_are_not_trivial():
