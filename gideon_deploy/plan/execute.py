@@ -11,6 +11,7 @@ proves the line-buffer sizes of the plan. The result must equal
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
 
 import numpy as np
@@ -85,13 +86,18 @@ def _run_segment(g: Graph, params: Mapping[str, Any], seg: Segment,
             for src in op.inputs:
                 if src in rows and src not in m.rows_in:
                     local[src] = rows[src].whole()
-            pads = None
+            p, pads = params[op_name], None
             if m.kind == "window":
-                a = op.attrs.get("pads", (0, 0, 0, 0))
                 top = r0 * m.stride - m.pad_top
                 bottom = (r1 - 1) * m.stride - m.pad_top + (m.kernel - 1) * m.dilation + 1
-                pads = (max(0, -top), int(a[1]), max(0, bottom - m.in_height), int(a[3]))
-            y = run_op(g, op, params[op_name], local, pads=pads)[op.outputs[0]]
+                top, bottom = max(0, -top), max(0, bottom - m.in_height)
+                if op.kind == "Pad":   # the band pads only the real border: rewrite the pads of its params
+                    a = p.pads
+                    p = dataclasses.replace(p, pads=(a[0], a[1], top, a[3], a[4], a[5], bottom, a[7]))
+                else:
+                    a = op.attrs.get("pads", (0, 0, 0, 0))
+                    pads = (top, int(a[1]), bottom, int(a[3]))
+            y = run_op(g, op, p, local, pads=pads)[op.outputs[0]]
             first = lo * m.block if m.kind == "depth_to_space" else r0
             y = y[:, :, r0 - first:r1 - first, :]
             if y.shape[2] != r1 - r0:

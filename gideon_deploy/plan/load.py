@@ -34,7 +34,10 @@ def load_quantized(path: str | Path, input_shapes: Mapping[str, tuple[int, ...]]
     graph = load_model(str(path), input_shapes=input_shapes or None)
     quant = importlib.import_module("gideon_deploy.quant")
     if is_qdq(graph):
-        return quant.import_qdq(graph), "qdq"
+        import_qdq = getattr(quant, "import_qdq", None)
+        if import_qdq is None:
+            from ..quant.qdq import import_qdq
+        return import_qdq(graph), "qdq"
     from ..passes import fold_model
 
     folded = fold_model(graph)

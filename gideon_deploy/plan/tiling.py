@@ -2,7 +2,8 @@
 
 A *row-local* op computes output rows [r0, r1) from a window of input rows:
 
-    Conv / MaxPool / AveragePool (kernel kh, stride sh, dilation dh, pad top pt):
+    Conv / MaxPool / AveragePool (kernel kh, stride sh, dilation dh, pad top pt),
+    and constant Pad of H/W (kh = sh = dh = 1, pt = its top padding):
         lo = r0*sh - pt,   hi = (r1-1)*sh - pt + (kh-1)*dh + 1   (clamped to [0, H_in);
         the part of the window outside the input is the op's own zero/-inf padding)
     element-wise, Concat / Softmax / L2Norm / Slice over channels:  lo = r0, hi = r1
@@ -30,6 +31,7 @@ from typing import Mapping
 
 import numpy as np
 
+from ..errors import InternalError
 from ..ir import Graph, Op
 from .types import Segment
 
@@ -85,6 +87,11 @@ def row_map(graph: Graph, op: Op) -> RowMap | None:
         return RowMap("window", (acts[0],), kernel=int(kernel[0]), stride=int(a.get("strides", (1, 1))[0]),
                       dilation=int(a.get("dilations", (1, 1))[0]), pad_top=int(a.get("pads", (0, 0, 0, 0))[0]),
                       in_height=graph.tensors[acts[0]].shape[2])
+    if op.kind == "Pad":
+        pads = tuple(int(v) for v in a.get("pads", ()))
+        if a.get("mode", "constant") != "constant" or len(pads) != 8 or any(pads[i] for i in (0, 1, 4, 5)):
+            return None
+        return RowMap("window", (acts[0],), pad_top=pads[2], in_height=graph.tensors[acts[0]].shape[2])
     if op.kind == "DepthToSpace":
         return RowMap("depth_to_space", (acts[0],), block=int(a["blocksize"]))
     rows_in = tuple(n for n in acts if graph.tensors[n].shape[2] == out_h)
@@ -199,24 +206,30 @@ def _components(graph: Graph, ops: list[str]) -> list[list[str]]:
 def band_schedule(graph: Graph, ops: list[str], bands: int) -> list[list[tuple[str, int, int]]]:
     """Per band, the (op, first row, end row) computations in execution order.
 
-    In band i every op advances to row ceil(i*H/N) of its output, or as far as
-    the rows its inputs already hold allow (the halo makes deeper ops lag);
-    in the last band every op finishes.
+    In band i every op advances to row ceil(i*H/N) of its output, by at most
+    ceil(H/N) rows, and only as far as the rows its inputs already hold allow
+    (the halos make deeper ops lag: they finish in a few extra bands after the
+    N-th rather than in one burst, which would need taller line buffers).
     """
     oplist = [graph.op(o) for o in ops]
     produced = {op.outputs[0] for op in oplist}
     maps = {op.name: row_map(graph, op) for op in oplist}
     height = {op.outputs[0]: graph.tensors[op.outputs[0]].shape[2] for op in oplist}
+    quota = {t: -(-h // bands) for t, h in height.items()}
     done = {t: 0 for t in produced}
-    schedule = []
-    for i in range(1, bands + 1):
+    schedule, i = [], 0
+    while any(done[t] < height[t] for t in produced):
+        i += 1
         work = []
         for op in oplist:
             t = op.outputs[0]
-            goal = min(-(-i * height[t] // bands), _computable(graph, op, maps[op.name], done, produced))
+            goal = min(-(-i * height[t] // bands), done[t] + quota[t],
+                       _computable(graph, op, maps[op.name], done, produced))
             if goal > done[t]:
                 work.append((op.name, done[t], goal))
                 done[t] = goal
+        if not work:
+            raise InternalError(f"band schedule of {ops[0]}.. makes no progress at band {i}")
         schedule.append(work)
     return schedule
 

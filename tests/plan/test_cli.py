@@ -1,0 +1,72 @@
+"""`gideon-deploy plan` and `check`: exit codes, one line per violated limit, JSON for CI."""
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+from conftest import SHARED
+
+from gideon_deploy.cli import main
+from gideon_deploy.errors import EXIT_BAD_INPUT, EXIT_BUDGET
+
+pytestmark = pytest.mark.slow
+
+MODEL = SHARED / "benchmarks" / "stm32n6" / "models" / "fdmobilenet_025_128_tfs_food101.onnx"
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def plan_json(tmp_path_factory):
+    path = tmp_path_factory.mktemp("plan") / "plan.json"
+    svg = path.with_suffix(".svg")
+    result = run("plan", MODEL, "--target", "stm32n6", "--json", path, "--svg", svg)
+    assert result.exit_code == 0, result.output
+    assert "activations peak" in result.output and "npuRAM" in result.output
+    assert svg.read_text().startswith("<svg")
+    return json.loads(path.read_text())
+
+
+def test_plan_json(plan_json):
+    assert plan_json["spilled_bytes"] == 0 and plan_json["tiled"] is False
+    assert plan_json["pools"]["npuRAM"]["size_bytes"] == 2883584
+    assert 0 < plan_json["activations_peak_bytes"] <= plan_json["pools"]["npuRAM"]["used_bytes"]
+    assert plan_json["lower_bound_bytes"] <= plan_json["activations_peak_bytes"]
+
+
+def test_check_passes(plan_json, tmp_path):
+    peak = plan_json["activations_peak_bytes"]
+    result = run("check", MODEL, "--max-activations", f"{peak}", "--max-weights", "1MiB",
+                 "--json", tmp_path / "v.json")
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("ok:")
+    verdict = json.loads((tmp_path / "v.json").read_text())
+    assert verdict["ok"] and verdict["checks"]["activations"]["actual"] == peak
+
+
+def test_check_fails_with_one_line_per_limit(plan_json, tmp_path):
+    peak, weights = plan_json["activations_peak_bytes"], plan_json["weights_bytes"]
+    result = run("check", MODEL, "--max-activations", f"{peak - 1}B", "--max-weights", "10KB",
+                 "--json", tmp_path / "v.json")
+    assert result.exit_code == EXIT_BUDGET
+    lines = [l for l in result.output.splitlines() if l.startswith("over budget")]
+    assert lines == [f"over budget: activations {peak:,} B" + lines[0].split(f"{peak:,} B", 1)[1],
+                     lines[1]]
+    assert f"> limit {peak - 1:,} B" in lines[0]
+    assert f"weights {weights:,} B" in lines[1] and "> limit 10,000 B" in lines[1]
+    verdict = json.loads((tmp_path / "v.json").read_text())
+    assert not verdict["ok"] and len(verdict["violations"]) == 2
+
+
+def test_check_bad_size_is_bad_input():
+    result = run("check", MODEL, "--max-activations", "12 parsecs")
+    assert result.exit_code == EXIT_BAD_INPUT
+    assert "12 parsecs" in result.output
+
+
+def test_unknown_target_is_bad_input():
+    result = run("plan", MODEL, "--target", "nosuchboard")
+    assert result.exit_code == EXIT_BAD_INPUT and "unknown target 'nosuchboard'" in result.output
