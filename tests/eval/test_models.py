@@ -75,3 +75,24 @@ def test_cli_eval_bad_input(shared, tmp_path):
     res = runner.invoke(main, ["eval", str(MODELS / "alike-t_192x256.onnx"), "--pairs", str(tmp_path),
                                "--threshold", "lots"])
     assert res.exit_code == 3
+
+
+def test_metadata_adaptive_threshold_is_used(shared, tmp_path):
+    import onnx
+
+    proto = onnx.load(str(MODELS / "alike-t_192x256.onnx"))
+    onnx.helper.set_model_props(proto, {"adaptive_threshold": "0.3"})
+    path = tmp_path / "alike_meta.onnx"
+    onnx.save(proto, str(path))
+    assert OrtModel(path).metadata_threshold == 0.3
+    img = IMAGES / "pairs" / "hpatches_pair1" / "1.png"
+    other = read_image(IMAGES / "pairs" / "hpatches_pair1" / "2.png")
+    seq = Sequence("p1", ILLUMINATION, (2,), (np.eye(3),), lambda: [read_image(img), other])
+    data = Dataset("one", (seq,))
+    adaptive = evaluate(path, data, threshold="adaptive", orb=False)
+    fixed = evaluate(path, data, threshold=0.3, orb=False)
+    ema = evaluate(MODELS / "alike-t_192x256.onnx", data, threshold="adaptive", orb=False)
+    assert adaptive["adaptive_source"].startswith("metadata")
+    assert adaptive["float32"]["rep_i"] == fixed["float32"]["rep_i"]
+    assert ema["adaptive_source"].startswith("per-sequence")
+    assert ema["float32"]["rep_i"] != fixed["float32"]["rep_i"]
