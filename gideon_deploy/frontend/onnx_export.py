@@ -99,6 +99,8 @@ def _emit(b: _Builder, op: Op, outputs: list[str]) -> None:
         b.node(k, [x[0], i64("axes", a["axes"])], outputs, op.name, keepdims=int(a["keepdims"]))
     elif k in _REDUCE_ATTR_AXES:
         b.node(k, x[:1], outputs, op.name, axes=list(a["axes"]), keepdims=int(a["keepdims"]))
+    elif k in ("MaxPool", "AveragePool") and a.get("ceil_mode", 0):
+        b.node(k, x[:1], outputs, op.name, **_schema_attrs(k, _ceil_as_pads(b.graph, op)))
     elif k == "Resize":
         _emit_resize(b, op, outputs)
     elif k == "Cast":
@@ -109,6 +111,29 @@ def _emit(b: _Builder, op: Op, outputs: list[str]) -> None:
         _emit_l2norm(b, op, outputs)
     else:
         b.node(k, x, outputs, op.name, **_schema_attrs(k, a))
+
+
+def _ceil_as_pads(graph: Graph, op: Op) -> dict:
+    """ceil_mode=1 as extra end padding with ceil_mode=0 (same windows, so the same result).
+
+    onnxruntime (like PyTorch) drops a last window that would start in the end padding;
+    onnx shape inference does not, so a ceil-mode pool with such a window would fail
+    onnx.checker against its true output shape. The import refuses the one case where
+    the rewrite is not exact (AveragePool counting pads).
+    """
+    a = dict(op.attrs)
+    x = graph.tensors[op.inputs[0]].shape
+    out = graph.tensors[op.outputs[0]].shape
+    n = len(a["kernel_shape"])
+    pads = list(a["pads"])
+    dil = a.get("dilations", (1,) * n)
+    for i in range(n):
+        span = (a["kernel_shape"][i] - 1) * dil[i] + 1
+        pads[n + i] = max(pads[n + i], (out[2 + i] - 1) * a["strides"][i] + span - x[2 + i] - pads[i])
+    if a.get("count_include_pad", 0) and pads != list(a["pads"]):
+        return a  # exact only without the rewrite (the import made sure onnx agrees on the shape)
+    a.update(pads=tuple(pads), ceil_mode=0)
+    return a
 
 
 def _emit_clip(b: _Builder, op: Op, x: str, y: str, lo: float, hi: float) -> None:

@@ -121,6 +121,11 @@ def _pool(ctx: NodeCtx, kind: str) -> None:
         raise Unsupported(f"pads {pads} must be smaller than the kernel {kernel}")
     out = [window_out(x[2 + i], kernel[i], strides[i], dilations[i], pads[i] + pads[n + i], ceil_mode, pads[i])
            for i in range(n)]
+    if kind == "AveragePool" and ceil_mode and int(ctx.attr("count_include_pad", 0)):
+        floor_out = [window_out(x[2 + i], kernel[i], strides[i], 1, pads[i] + pads[n + i]) for i in range(n)]
+        if any(o != f and (o - 1) * strides[i] + kernel[i] > x[2 + i] + pads[i] + pads[n + i]
+               for i, (o, f) in enumerate(zip(out, floor_out))):
+            raise Unsupported("ceil_mode=1 with count_include_pad=1 and a window past the padding")
     attrs = dict(kernel_shape=tuple(kernel), strides=tuple(strides), pads=tuple(pads), ceil_mode=ceil_mode)
     if kind == "MaxPool":
         attrs.update(dilations=tuple(dilations), storage_order=int(ctx.attr("storage_order", 0)))
