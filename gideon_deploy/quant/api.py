@@ -1,0 +1,51 @@
+"""The library entry of the quantization stage: folded float graph -> int8 graph, params, report.
+
+``quantize_model(graph, calib_source)`` calibrates (quant/calibrate.py),
+chooses the qparams (quant/quantize.py), derives the integer op parameters
+(intparams.derive_params), exports the QDQ model (quant/qdq.py) and builds the
+quantization report (quant/report.py) on the first ``report_samples``
+calibration inputs. The graph must already be folded (passes.fold_model).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from ..errors import BadInputError
+from ..ir import Graph
+from ..paths import shared_dir
+from .calibrate import calibrate
+from .data import Preprocess
+from .quantize import quantize_graph
+
+
+def default_calibration_source() -> Path:
+    """The built-in calibration set: the real photos in ../shared/images/calib (34 images)."""
+    path = shared_dir() / "images" / "calib"
+    if not path.is_dir():
+        raise BadInputError(f"the default calibration photos are missing at {path}: "
+                            "pass --calib DIR or set GIDEON_SHARED")
+    return path
+
+
+def quantize_model(graph: Graph, calib_source: str | Path | None = None, observer: str = "minmax",
+                   samples: int | None = None, quiet: bool = False, report_samples: int = 2,
+                   preprocess: Preprocess | None = None, fixed_nonlinear: bool = False,
+                   sqnr_threshold_db: float = 20.0, with_qdq: bool = True) -> tuple[Graph, dict[str, Any], dict[str, Any]]:
+    """(qgraph, params, report) for a folded float graph; see the module docstring."""
+    from ..intparams import derive_params
+    from .qdq import export_qdq
+    from .report import build_report
+
+    source = default_calibration_source() if calib_source is None else Path(calib_source)
+    cal = calibrate(graph, source, observer=observer, samples=samples, preprocess=preprocess, quiet=quiet,
+                    keep_inputs=report_samples)
+    qgraph = quantize_graph(graph, cal.ranges, fixed_nonlinear=fixed_nonlinear)
+    params = derive_params(qgraph)
+    qdq = export_qdq(qgraph) if with_qdq else None
+    meta = {"model": graph.name, "observer": observer, "samples": cal.samples, "preprocess": cal.preprocess,
+            "calibration_source": str(source)}
+    report = build_report(graph, qgraph, params, cal.inputs, observed=cal.observed, qdq_model=qdq,
+                          sqnr_threshold_db=sqnr_threshold_db, meta=meta)
+    report["calibration_seconds"] = round(cal.seconds, 3)
+    return qgraph, params, report
