@@ -13,7 +13,7 @@ import numpy as np
 from .errors import BadInputError, UnsupportedModelError
 from .fixedpoint import INT32_MAX, quantize_multiplier
 from .intparams import (INV_SCALE_BITS, L2_NORM_FRAC_BITS, RESIZE_WEIGHT_BITS, ConcatParams,
-                        GlobalPoolParams, L2NormParams, LutParams, MoveParams, PoolParams,
+                        GlobalPoolParams, L2NormParams, LutParams, MoveParams, PoolParams, ReduceParams,
                         RequantParams, ResizeParams, SoftmaxParams, activation_bounds,
                         activation_quant, headroom, qrange, quantize_value, scale_of,
                         shifted_multiplier, zp_of)
@@ -189,6 +189,24 @@ def derive_global_pool(g: Graph, op: Op) -> GlobalPoolParams:
                             multiplier=m, shift=s, activation_min=lo, activation_max=hi)
 
 
+def derive_reduce(g: Graph, op: Op) -> ReduceParams:
+    qi, qo = io_quant(g, op)
+    shape = g.tensor(op.inputs[0]).shape
+    axes_c = const_input(g, op, 1, "axes")
+    axes = tuple(sorted(int(a) % len(shape) for a in (axes_c if axes_c is not None else range(len(shape)))))
+    count = int(np.prod([shape[a] for a in axes]))
+    kind = op.kind[len("Reduce"):].lower()
+    summing = kind in ("mean", "sum")
+    if summing and count * 255 > INT32_MAX:
+        raise UnsupportedModelError(f"op {op.name!r}: {count} elements overflow the int32 sum")
+    left = headroom(255 * (count if summing else 1))
+    m, s = shifted_multiplier(scale_of(qi) / scale_of(qo) / (count if kind == "mean" else 1), left)
+    lo, hi = activation_bounds(op, qo)
+    return ReduceParams(kind=kind, axes=axes, keepdims=bool(op.attrs.get("keepdims", 1)), count=count,
+                        left_shift=left, input_offset=-zp_of(qi), output_offset=zp_of(qo), multiplier=m,
+                        shift=s, activation_min=lo, activation_max=hi)
+
+
 # ---- resize --------------------------------------------------------------
 
 def source_coords(mode: str, out_len: int, in_len: int, scale: float) -> np.ndarray:
@@ -289,6 +307,11 @@ UNARY: dict[str, Callable[[np.ndarray, dict], np.ndarray]] = {
     "Exp": lambda x, a: np.exp(x),
     "Erf": lambda x, a: _erf(x),
     "Softplus": lambda x, a: np.logaddexp(0, x),
+    "Sqrt": lambda x, a: np.sqrt(x),
+    "Log": lambda x, a: np.log(x),
+    "Reciprocal": lambda x, a: 1.0 / x,
+    "Floor": lambda x, a: np.floor(x),
+    "Ceil": lambda x, a: np.ceil(x),
     "Identity": lambda x, a: x,
 }
 
@@ -296,9 +319,9 @@ UNARY: dict[str, Callable[[np.ndarray, dict], np.ndarray]] = {
 def build_table(f: Callable[[np.ndarray], np.ndarray], qi: QuantInfo, qo: QuantInfo, lo: int, hi: int) -> np.ndarray:
     qmin, qmax = qrange(qi.dtype)
     x = scale_of(qi) * (np.arange(qmin, qmax + 1, dtype=np.float64) - zp_of(qi))
-    with np.errstate(over="ignore"):
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         y = np.rint(f(x) / scale_of(qo)) + zp_of(qo)
-    y = np.where(np.isnan(y), lo, y)
+    y = np.where(np.isnan(y), lo, y)  # outside the domain (log/sqrt of a negative): the lowest value
     return np.clip(y, lo, hi).astype(qo.dtype)
 
 
@@ -327,6 +350,12 @@ def derive_lut(g: Graph, op: Op) -> LutParams:
             raise UnsupportedModelError(f"op {op.name!r}: PRelu slope must be scalar or per channel (axis 1)")
         tables = [build_table(lambda x, s=s: np.where(x >= 0, x, s * x), qi, qo, lo, hi) for s in per_c]
         return LutParams(table=np.stack(tables), table_offset=offset, channel_axis=1)
+    if op.kind == "Pow":
+        e = const_input(g, op, 1)
+        if e is None or e.size != 1:
+            raise UnsupportedModelError(f"op {op.name!r}: Pow needs a scalar constant exponent")
+        p = float(e.reshape(-1)[0])
+        return LutParams(table=build_table(lambda x: np.power(x, p), qi, qo, lo, hi), table_offset=offset)
     f = UNARY[op.kind]
     return LutParams(table=build_table(lambda x: f(x, op.attrs), qi, qo, lo, hi), table_offset=offset)
 
@@ -373,6 +402,7 @@ HANDLERS: dict[str, Callable[[Graph, Op], Any]] = {
     "MaxPool": derive_pool, "AveragePool": derive_pool,
     "GlobalAveragePool": derive_global_pool, "GlobalMaxPool": derive_global_pool,
     "Resize": derive_resize, "Upsample": derive_resize,
-    **{k: derive_lut for k in list(UNARY) + ["Clip", "PRelu"]},
+    **{k: derive_lut for k in list(UNARY) + ["Clip", "PRelu", "Pow"]},
+    **{k: derive_reduce for k in ("ReduceMean", "ReduceSum", "ReduceMax", "ReduceMin")},
     "Softmax": derive_softmax, "L2Norm": derive_l2norm,
 }

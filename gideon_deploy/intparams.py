@@ -59,8 +59,11 @@ Arithmetic (all integer at run time; see fixedpoint.py for ``requantize``)
   1024 - weight1), computed in Python from the ONNX coordinate transform;
   ``acc = sum_{a,b} (x[a,b] + input_offset) wy_a wx_b`` (done separably, exact),
   M = s_in / (s_out 2^20). Nearest: source indices computed in Python.
+- ReduceMean/Sum/Max/Min over constant axes: as the global pools, count =
+  number of reduced elements, M = s_in / (count s_out) for the mean.
 - unary non-linear ops (Sigmoid, Tanh, HardSigmoid, HardSwish, LeakyRelu,
-  PRelu, Relu, Clip, Elu, Abs, Neg, Exp, Erf, Softplus): a 256-entry table
+  PRelu, Relu, Clip, Elu, Abs, Neg, Exp, Log, Sqrt, Reciprocal, Floor, Ceil,
+  Pow by a constant, Erf, Softplus): a 256-entry table
   ``table[x - qmin_in]`` computed once in float64 Python as
   ``sat(round_half_even(f(s_in (x - zp_in)) / s_out) + zp_out)`` clamped to the
   activation bounds; PRelu with per-channel slopes has one table per channel.
@@ -272,6 +275,24 @@ class GlobalPoolParams:
 
 
 @dataclass(frozen=True, eq=False)
+class ReduceParams:
+    """ReduceMean/Sum ('mean'/'sum': requantize(sum(x + input_offset) << left_shift)) or
+    ReduceMax/Min ('max'/'min': reduce, then requantize(x + input_offset)) over ``axes``."""
+
+    kind: str
+    axes: tuple[int, ...]
+    keepdims: bool
+    count: int
+    left_shift: int
+    input_offset: int
+    output_offset: int
+    multiplier: int
+    shift: int
+    activation_min: int
+    activation_max: int
+
+
+@dataclass(frozen=True, eq=False)
 class ResizeParams:
     """Resize of H and W. mode 'nearest': index_h/index_w; 'linear': index0/1 and Q10 weight1 per axis."""
 
@@ -328,7 +349,7 @@ class L2NormParams:
 
 
 PARAM_TYPES = (RequantParams, ConvParams, AddParams, MulParams, MinMaxParams, ConcatParams, MoveParams,
-               PoolParams, GlobalPoolParams, ResizeParams, LutParams, SoftmaxParams, L2NormParams)
+               PoolParams, GlobalPoolParams, ReduceParams, ResizeParams, LutParams, SoftmaxParams, L2NormParams)
 
 
 def headroom(max_abs: int) -> int:

@@ -81,9 +81,10 @@ def run_simple(graph: Graph, op: Op, v: list, out_shape) -> list[np.ndarray]:
     if k in ("Reshape", "Flatten", "Squeeze", "Unsqueeze", "Identity"):
         return [x.reshape(out_shape)]
     if k == "Expand":
-        return [np.broadcast_to(x, np.broadcast_shapes(x.shape, tuple(out_shape))).copy()]
+        shape = tuple(int(d) for d in _const(graph, op, 1, "shape"))
+        return [np.broadcast_to(x, np.broadcast_shapes(x.shape, shape)).copy()]
     if k == "Tile":
-        return [np.tile(x, [o // i for o, i in zip(out_shape, x.shape)])]
+        return [np.tile(x, [int(r) for r in _const(graph, op, 1, "repeats")])]
     if k in ("Max", "Min"):
         return [(np.maximum if k == "Max" else np.minimum)(v[0], v[1])]
     if k == "Transpose":
@@ -100,7 +101,10 @@ def run_simple(graph: Graph, op: Op, v: list, out_shape) -> list[np.ndarray]:
         return [np.take(x, np.asarray(graph.const(op.inputs[1])).astype(np.int64), axis=int(a.get("axis", 0)))]
     if k == "Split":
         axis = int(a.get("axis", 0)) % x.ndim
-        bounds = np.cumsum([0] + [graph.tensor(o).shape[axis] for o in op.outputs])
+        sizes = _const(graph, op, 1, "split")
+        n = len(op.outputs)
+        sizes = [int(v) for v in sizes] if sizes is not None else [x.shape[axis] // n] * n
+        bounds = np.cumsum([0] + sizes)
         return [np.take(x, np.arange(bounds[i], bounds[i + 1]), axis=axis) for i in range(len(op.outputs))]
     if k == "GlobalAveragePool":
         return [x.mean(axis=tuple(range(2, x.ndim)), keepdims=True)]
@@ -116,6 +120,13 @@ def run_simple(graph: Graph, op: Op, v: list, out_shape) -> list[np.ndarray]:
         if slope.ndim == 1 and x.ndim > 2 and slope.size == x.shape[1] and slope.size > 1:
             slope = slope.reshape((1, -1) + (1,) * (x.ndim - 2))
         return [np.where(x >= 0, x, slope * x)]
+    if k.startswith("Reduce") and k[6:] in ("Mean", "Sum", "Max", "Min"):
+        axes_c = _const(graph, op, 1, "axes")
+        axes = tuple(int(i) % x.ndim for i in (axes_c if axes_c is not None else range(x.ndim)))
+        f = {"Mean": np.mean, "Sum": np.sum, "Max": np.max, "Min": np.min}[k[6:]]
+        return [f(x, axis=axes, keepdims=bool(a.get("keepdims", 1)))]
+    if k == "Pow":
+        return [np.power(x, v[1])]
     if k == "Softmax":
         return [softmax(x, int(a.get("axis", -1)))]
     if k == "L2Norm":

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import BadInputError
 from ..fixedpoint import check_int32, requantize
 from ..intparams import (AddParams, ConcatParams, GlobalPoolParams, L2NormParams, LutParams, MinMaxParams, MoveParams,
-                         MulParams, PoolParams, RequantParams, ResizeParams, SoftmaxParams, qrange)
+                         MulParams, PoolParams, ReduceParams, RequantParams, ResizeParams, SoftmaxParams, qrange)
 from ._conv import output_size
 
 
@@ -149,6 +149,17 @@ def global_pool(x: np.ndarray, p: GlobalPoolParams, dtype: str, where: str) -> n
         acc = x.max(axis=axes, keepdims=True).astype(np.int64) + p.input_offset
     else:
         acc = (x.astype(np.int64) + p.input_offset).sum(axis=axes, keepdims=True)
+        check_int32(acc, where)
+    y = requantize(acc << p.left_shift, p.multiplier, p.shift) + p.output_offset
+    return clamp_cast(y, p.activation_min, p.activation_max, dtype)
+
+
+def reduce(x: np.ndarray, p: ReduceParams, dtype: str, where: str) -> np.ndarray:
+    if p.kind in ("max", "min"):
+        red = x.max(axis=p.axes, keepdims=p.keepdims) if p.kind == "max" else x.min(axis=p.axes, keepdims=p.keepdims)
+        acc = red.astype(np.int64) + p.input_offset
+    else:
+        acc = (x.astype(np.int64) + p.input_offset).sum(axis=p.axes, keepdims=p.keepdims)
         check_int32(acc, where)
     y = requantize(acc << p.left_shift, p.multiplier, p.shift) + p.output_offset
     return clamp_cast(y, p.activation_min, p.activation_max, dtype)

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import BadInputError, InternalError
 from ..intparams import (AddParams, ConcatParams, ConvParams, GlobalPoolParams, L2NormParams, LutParams,
                          MinMaxParams,
-                         MoveParams, MulParams, PoolParams, ResizeParams, SoftmaxParams, qrange,
+                         MoveParams, MulParams, PoolParams, ReduceParams, ResizeParams, SoftmaxParams, qrange,
                          scale_of, zp_of)
 from ..ir import Graph, Op, QuantInfo
 from . import _conv, _kernels
@@ -167,6 +167,8 @@ def run_op(qgraph: Graph, op: Op, params: Any, arrays: Mapping[str, np.ndarray],
         y = _kernels.pool(fetch(qgraph, op.inputs[0], arrays), p, dtype, where, pads)
     elif isinstance(p, GlobalPoolParams):
         y = _kernels.global_pool(fetch(qgraph, op.inputs[0], arrays), p, dtype, where)
+    elif isinstance(p, ReduceParams):
+        y = _kernels.reduce(fetch(qgraph, op.inputs[0], arrays), p, dtype, where)
     elif isinstance(p, ResizeParams):
         y = _kernels.resize(fetch(qgraph, op.inputs[0], arrays), p, dtype, where)
     elif isinstance(p, LutParams):

@@ -266,6 +266,50 @@ for _kind, _attrs in [("Sigmoid", None), ("Tanh", None), ("HardSigmoid", dict(al
     case(f"unary_{_kind.lower()}")(_unary(_kind, _attrs))
 
 
+for _kind, _lo, _hi in [("Exp", -3, 1), ("Elu", -3, 3), ("Softplus", -4, 4), ("Abs", -2, 1), ("Erf", -2, 2),
+                        ("Sqrt", 0, 4), ("Log", 0.05, 4), ("Reciprocal", 0.2, 3), ("Neg", -1, 2)]:
+    case(f"unary_{_kind.lower()}")(_unary(_kind, None, _lo, _hi))
+
+
+@case("pow_const")
+def c_pow(b):
+    return b.op("Pow", [b.input("x", (1, 2, 4, 4), -2, 2), b.const("e", np.array(2.0))])
+
+
+@case("div_per_channel_const")
+def c_div(b):
+    return b.op("Div", [b.input("x", (1, 3, 4, 4)), b.const("d", np.array([2.0, -0.5, 4.0]).reshape(3, 1, 1))])
+
+
+@case("min_with_const_quantized", quantize_consts=True)
+def c_min(b):
+    return b.op("Min", [b.input("x", (1, 3, 4, 4), -2, 2), b.const("c", np.linspace(-1, 1, 16).reshape(1, 1, 4, 4))])
+
+
+@case("reduce_mean_keepdims")
+def c_rmean(b):
+    return b.op("ReduceMean", [b.input("x", (1, 4, 5, 6))], dict(axes=(2, 3), keepdims=1))
+
+
+@case("reduce_max_channels")
+def c_rmax(b):
+    return b.op("ReduceMax", [b.input("x", (1, 4, 5, 6))], dict(axes=(1,), keepdims=0))
+
+
+@case("global_maxpool")
+def c_gmp(b):
+    return b.op("GlobalMaxPool", [b.input("x", (1, 4, 5, 6))])
+
+
+@case("split_expand_tile")
+def c_split(b):
+    x = b.input("x", (1, 6, 3, 1))
+    p, q = b.op("Split", [x, b.const("sp", np.array([2, 4], np.int64))], dict(axis=1), outputs=2, name="split")
+    e = b.op("Expand", [p, b.const("shape", np.array([1, 2, 3, 4], np.int64))])
+    t = b.op("Tile", [q, b.const("reps", np.array([1, 1, 1, 4], np.int64))])
+    return b.op("Concat", [e, t], dict(axis=1))
+
+
 @case("clip_standalone")
 def c_clip(b):
     return b.op("Clip", [b.input("x", (1, 3, 4, 4), -3, 3), b.const("lo", np.array(-1.0)), b.const("hi", np.array(2.0))])
