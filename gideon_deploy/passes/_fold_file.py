@@ -1,7 +1,7 @@
 """The `fold` job on files: ONNX in, passes, folded-affine ONNX out, checked in onnxruntime.
 
 The check runs the original model and the folded one on the same seeded
-uniform [0, 1) inputs and requires, for every output, max |folded - original|
+uniform [0, 1) inputs (integer inputs: uniform over their range) and requires, for every output, max |folded - original|
 <= TOLERANCE * (max - min of the original output). The output file is written
 to a temporary file next to the target and renamed into place, so a failure
 never leaves a half-written model behind.
@@ -19,7 +19,7 @@ import numpy as np
 import onnx
 
 from ..errors import BadInputError, VerificationMismatchError
-from ..frontend import export_onnx, load_proto, read_model, run_float
+from ..frontend import export_onnx, load_proto, read_model
 from ..ir import Graph
 
 TOLERANCE = 1e-4  # of each output's range
@@ -59,30 +59,50 @@ def fold_file(model_path: str | Path, output_path: str | Path, input_shapes: Map
                         dict(sorted(collections.Counter(op.kind for op in folded.ops).items())),
                         sum(1 for op in folded.ops if op.attrs.get("clamp") is not None))
     if check:
-        report.errors = compare_outputs(original, graph, folded)
+        report.errors = compare_outputs(original, graph, model, folded.outputs)
     write_atomically(output_path, model.SerializeToString())
     return report
 
 
 def random_inputs(graph: Graph, seed: int = CHECK_SEED) -> dict[str, np.ndarray]:
+    """Seeded inputs: uniform [0, 1) for float inputs, the whole range for integer ones (uint8 images)."""
     rng = np.random.default_rng(seed)
-    return {name: rng.random(graph.tensor(name).shape).astype(graph.tensor(name).dtype) for name in graph.inputs}
+    feeds = {}
+    for name in graph.inputs:
+        t = graph.tensor(name)
+        if np.issubdtype(np.dtype(t.dtype), np.integer):
+            info = np.iinfo(np.dtype(t.dtype))
+            feeds[name] = rng.integers(max(info.min, -128), min(info.max, 255), t.shape, endpoint=True).astype(t.dtype)
+        else:
+            feeds[name] = rng.random(t.shape).astype(t.dtype)
+    return feeds
 
 
-def compare_outputs(original: onnx.ModelProto, graph: Graph, folded: Graph) -> dict[str, tuple[float, float]]:
-    """Max error and range per output of ``folded`` against the original model in onnxruntime."""
+def _ort_outputs(model: onnx.ModelProto, feeds: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Run ``model`` in onnxruntime; both sides of the check use these same options.
+
+    Basic graph optimisation only: the full level rewrites QDQ patterns into
+    integer kernels (QLinearConv...) and whether it does depends on the graph's
+    spelling, which would compare two different arithmetics instead of two graphs.
+    """
     import onnxruntime as ort
 
-    feeds = random_inputs(graph)
     opts = ort.SessionOptions()
-    opts.intra_op_num_threads, opts.log_severity_level = 1, 3
-    session = ort.InferenceSession(original.SerializeToString(), opts, providers=["CPUExecutionProvider"])
+    opts.intra_op_num_threads, opts.inter_op_num_threads, opts.log_severity_level = 1, 1, 3
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_BASIC
+    session = ort.InferenceSession(model.SerializeToString(), opts, providers=["CPUExecutionProvider"])
     names = [o.name for o in session.get_outputs()]
-    reference = dict(zip(names, session.run(names, feeds)))
-    got = run_float(folded, feeds)
+    return dict(zip(names, session.run(names, dict(feeds))))
+
+
+def compare_outputs(original: onnx.ModelProto, graph: Graph, folded_model: onnx.ModelProto,
+                    outputs: Iterable[str]) -> dict[str, tuple[float, float]]:
+    """Max error and range per output of the folded model against the original, in onnxruntime."""
+    feeds = random_inputs(graph)
+    reference, got = _ort_outputs(original, feeds), _ort_outputs(folded_model, feeds)
     errors: dict[str, tuple[float, float]] = {}
     bad = []
-    for name in folded.outputs:
+    for name in outputs:
         ref = reference[name].astype(np.float64)
         err = float(np.max(np.abs(got[name].astype(np.float64) - ref))) if ref.size else 0.0
         span = float(ref.max() - ref.min()) if ref.size else 0.0

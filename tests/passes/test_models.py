@@ -70,3 +70,17 @@ def test_folding_twice_changes_nothing(model_name):
     once = _after(model_name, len(PASSES))
     twice = fold_model(once)
     assert twice.to_text() == once.to_text()
+
+
+BENCH = MODELS.parent / "benchmarks" / "stm32n6" / "models"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model_name", sorted(p.name for p in BENCH.glob("*.onnx")))
+def test_fold_keeps_the_st_qdq_benchmarks_exact(tmp_path, model_name):
+    """The 15 int8 QDQ networks (uint8 and float inputs) fold with the check passing."""
+    from gideon_deploy.passes import fold_file
+
+    report = fold_file(BENCH / model_name, tmp_path / "out.onnx")
+    assert report.errors and all(err <= TOL * span for err, span in report.errors.values())
+    assert sum(report.nodes_after.values()) <= sum(report.nodes_before.values())
