@@ -29,7 +29,6 @@ HANDLERS = {**ops_nn.HANDLERS, **ops_elementwise.HANDLERS, **ops_tensor.HANDLERS
 SUPPORTED_OPS = tuple(sorted(set(HANDLERS) | {"Constant"}))
 MIN_OPSET, MAX_OPSET = 7, 21
 MAX_ELEMENTS = 1 << 27  # per tensor: 128 Mi elements (512 MiB in float32)
-SHAPE_HINT = "--input-shape {name}=1,1,192,256"
 
 
 def read_model(path: str | Path) -> onnx.ModelProto:
@@ -127,7 +126,7 @@ def _graph_input(vi: onnx.ValueInfoProto, source: str, input_shapes: Mapping[str
     if not vi.type.HasField("tensor_type"):
         raise UnsupportedModelError(f"{source}: input {vi.name!r} is not a tensor")
     dtype = _ir_dtype(tt.elem_type, f"{source}: input {vi.name!r}")
-    hint = SHAPE_HINT.format(name=vi.name)
+    hint = _shape_hint(vi.name, tt)
     if vi.name in input_shapes:
         shape = tuple(int(d) for d in input_shapes[vi.name])
         if tt.HasField("shape"):
@@ -149,6 +148,17 @@ def _graph_input(vi: onnx.ValueInfoProto, source: str, input_shapes: Mapping[str
         raise BadInputError(f"{source}: input {vi.name!r} of shape {shape} has {math.prod(shape)} elements, "
                             f"more than the {MAX_ELEMENTS} supported; give a smaller {hint}")
     return Tensor(vi.name, shape, dtype)
+
+
+def _shape_hint(name: str, tt) -> str:
+    """The --input-shape flag to suggest: declared dims kept, unknown ones from 1,1,192,256."""
+    dims = [d.dim_value if d.HasField("dim_value") and d.dim_value > 0 else 0
+            for d in tt.shape.dim] if tt.HasField("shape") else []
+    if len(dims) != 4 and any(dims):
+        example = [d or 1 for d in dims]
+    else:
+        example = [d or e for d, e in zip(dims or [0] * 4, (1, 1, 192, 256))]
+    return f"--input-shape {name}={','.join(map(str, example))}"
 
 
 def _dims_text(tt) -> str:

@@ -118,6 +118,9 @@ def test_dynamic_dims_need_input_shape():
         load_proto(model, {"image": (1, 3, 192, 256)})
     with pytest.raises(BadInputError, match="not a model input"):
         load_proto(model, {"img": (1, 1, 192, 256)})
+    rgb = make_model([N("Relu", ["image"], ["y"])], [("image", ["N", 3, "H", "W"])], [("y", None)])
+    with pytest.raises(BadInputError, match=r"--input-shape image=1,3,192,256"):
+        load_proto(rgb)
 
 
 def test_unsupported_nodes_listed_together():
