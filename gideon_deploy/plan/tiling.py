@@ -228,9 +228,10 @@ def band_schedule(graph: Graph, ops: list[str], bands: int) -> list[list[tuple[s
             if goal > done[t]:
                 work.append((op.name, done[t], goal))
                 done[t] = goal
-        if not work:
+        if work:
+            schedule.append(work)
+        elif i > bands:  # past band N every target is the full height: someone must be able to move
             raise InternalError(f"band schedule of {ops[0]}.. makes no progress at band {i}")
-        schedule.append(work)
     return schedule
 
 
