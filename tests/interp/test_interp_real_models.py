@@ -58,3 +58,26 @@ def test_every_op_of_real_model_within_one_lsb_of_onnxruntime(shared, model):
             assert d.max() <= 1, f"{model}: op {op.name} ({op.kind}) differs by {d.max()} LSB"
             worst, identical, total = max(worst, int(d.max())), identical + int((d == 0).sum()), total + d.size
     assert identical / total > 0.97, (model, identical / total)
+
+
+# Real int8 QDQ networks from ST's model zoo (../shared/benchmarks/stm32n6/models), imported
+# with their own scales; the ones whose QDQ form quant.import_qdq currently absorbs completely.
+ST_MODELS = ["mobilenet_v2_035_128_fft_person.onnx", "mobilenet_v1_025_224_fft_food101.onnx",
+             "st_efficientnet_lc_v1_128_tfs_food101.onnx"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ST_MODELS)
+def test_st_model_zoo_int8_every_op_within_one_lsb(shared, model):
+    from gideon_deploy.quant.qdq import import_qdq
+
+    qg = import_qdq(load_model(shared / "benchmarks" / "stm32n6" / "models" / model))
+    params = derive_params(qg)
+    q = qg.tensor(qg.inputs[0]).quant
+    lo = -128 if q.dtype == "int8" else 0
+    x = np.random.default_rng(0).integers(lo, lo + 256, size=qg.tensor(qg.inputs[0]).shape).astype(q.dtype)
+    values = run_int8(qg, params, {qg.inputs[0]: x}, "all")
+    for op in qg.ops:
+        for name, theirs in run_ort_op(qg, op, values).items():
+            d = np.abs(values[name].astype(np.int64) - theirs.astype(np.int64))
+            assert d.max() <= 1, f"{model}: op {op.name} ({op.kind}) differs by {d.max()} LSB"
