@@ -68,7 +68,7 @@ def load_proto(model: onnx.ModelProto, input_shapes: Mapping[str, tuple] | None 
     for vi in inputs:
         tensors[vi.name] = _graph_input(vi, source, input_shapes or {})
     order = _topological_order(g, set(tensors), source)
-    ops = _walk(order, opset, tensors, source)
+    ops = _walk(order, opset, tensors, source, _live_outputs(order, [o.name for o in g.output]))
     outputs = tuple(o.name for o in g.output)
     for name in outputs:
         if name not in tensors:
@@ -217,19 +217,29 @@ def _label(node: onnx.NodeProto, index: int) -> str:
     return f"{node.name or '#' + str(index)} ({node.op_type})"
 
 
-def _walk(order, opset: int, tensors: dict[str, Tensor], source: str) -> list[Op]:
+def _live_outputs(order, outputs) -> set[str]:
+    """Tensors the graph outputs depend on (an unsupported node outside them is not an error)."""
+    needed = set(outputs)
+    for node in reversed(order):
+        if any(o in needed for o in node.output):
+            needed.update(i for i in node.input if i)
+    return needed
+
+
+def _walk(order, opset: int, tensors: dict[str, Tensor], source: str, live: set[str]) -> list[Op]:
+    """Run every node's handler in order; collect all unsupported nodes the outputs depend on."""
     ops: list[Op] = []
     names: set[str] = set()
     static: set[str] = set()
     unknown: set[str] = set()
-    unsupported: list[str] = []
+    unsupported: list[tuple[str, onnx.NodeProto]] = []
     for index, node in enumerate(order):
         name = unique_name(names, node.name or f"{node.op_type}_{index}")
         if any(i in unknown for i in node.input if i) and node.op_type in HANDLERS:
             unknown.update(node.output)
             continue
         if node.domain not in ("", "ai.onnx") or node.op_type not in HANDLERS and node.op_type != "Constant":
-            unsupported.append(_unsupported_line(node, name, tensors, unknown, "no handler"))
+            unsupported.append((_unsupported_line(node, name, tensors, unknown, "no handler"), node))
             unknown.update(node.output)
             continue
         if node.op_type == "Constant":
@@ -243,10 +253,11 @@ def _walk(order, opset: int, tensors: dict[str, Tensor], source: str) -> list[Op
             _run_handler(ctx, source, lambda: _fold_new_ops(ops, start, tensors, static, names))
         except Unsupported as exc:
             del ops[start:]
-            unsupported.append(_unsupported_line(node, name, tensors, unknown, str(exc)))
+            unsupported.append((_unsupported_line(node, name, tensors, unknown, str(exc)), node))
             unknown.update(node.output)
             continue
         _check_outputs(node, name, tensors, source)
+    unsupported = [line for line, node in unsupported if any(o in live for o in node.output)]
     if unsupported:
         raise UnsupportedModelError(
             f"{source}: {len(unsupported)} unsupported node(s):\n  " + "\n  ".join(unsupported)

@@ -354,7 +354,7 @@ def quantize_linear(ctx: NodeCtx) -> None:
     if ctx.has(2):
         dtype = ctx.dtype(2)
     else:
-        dtype = {3: "int8", 2: "uint8", 0: "uint8"}.get(int(ctx.attr("output_dtype", 0)), None)
+        dtype = {3: "int8", 2: "uint8", 5: "int16", 0: "uint8"}.get(int(ctx.attr("output_dtype", 0)), None)
     if dtype not in ("int8", "uint8", "int16"):
         raise Unsupported(f"quantized type {dtype} is not supported (int8/uint8/int16)")
     ctx.emit("QuantizeLinear", ctx.inputs, dict(axis=axis), [ctx.shape(0)], [dtype])

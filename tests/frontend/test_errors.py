@@ -192,3 +192,10 @@ def test_pool_pads_not_smaller_than_kernel():
                        [("x", [1, 1, 4, 4])], [("y", None)])
     with pytest.raises(UnsupportedModelError, match="mp: MaxPool.*smaller than the kernel"):
         load_proto(model)
+
+
+def test_dead_unsupported_node_is_not_an_error():
+    nodes = [N("Relu", ["x"], ["y"]), N("TopK", ["x", "k"], ["v", "i"], name="unused_topk")]
+    model = make_model(nodes, [("x", [2, 5])], [("y", None)], {"k": np.array([2], np.int64)})
+    graph = load_proto(model)
+    assert [op.kind for op in graph.ops] == ["Relu"]
