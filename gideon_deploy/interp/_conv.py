@@ -26,7 +26,7 @@ def finish(acc: np.ndarray, p: ConvParams, channel_axis: int, where: str, dtype:
     """acc (float64, exact integers) + bias -> requantize per channel -> offset -> clamp."""
     shape = [1] * acc.ndim
     shape[channel_axis] = -1
-    total = np.rint(acc).astype(np.int64) + p.bias.astype(np.int64).reshape(shape)
+    total = (acc + p.bias.astype(np.float64).reshape(shape)).astype(np.int64)  # exact integers (see above)
     check_int32(total, where)
     y = requantize(total, p.output_multiplier.reshape(shape), p.output_shift.reshape(shape))
     return np.clip(y + p.output_offset, p.activation_min, p.activation_max).astype(dtype)
