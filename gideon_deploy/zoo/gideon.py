@@ -87,7 +87,7 @@ def build_gideon(opts: GideonOptions) -> Gideon:
     """A seeded Gideon (or the state dict in opts.weights), in eval mode."""
     model = Gideon(opts)
     if opts.weights is not None:
-        from .weights import load_state_dict_file
+        from .state_dict import load_state_dict_file
 
         model.load_state_dict(load_state_dict_file(opts.weights, model.state_dict(), "gideon"))
     else:

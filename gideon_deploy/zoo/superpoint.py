@@ -60,7 +60,7 @@ def build_superpoint(opts: SuperPointOptions) -> SuperPoint:
     """SuperPoint with MagicLeap weights from opts.weights, or seeded ones; in eval mode."""
     model = SuperPoint(opts)
     if opts.weights is not None:
-        from .weights import load_state_dict_file
+        from .state_dict import load_state_dict_file
 
         model.load_state_dict(load_state_dict_file(opts.weights, model.state_dict(), "superpoint"))
     else:
