@@ -199,6 +199,10 @@ def cast(ctx: NodeCtx) -> None:
 def identity(ctx: NodeCtx) -> None:
     if ctx.node.op_type == "Dropout" and len(ctx.outputs) > 1 and ctx.outputs[1]:
         raise Unsupported("the mask output of Dropout is not supported")
+    if ctx.node.op_type == "Dropout" and ctx.has(2):
+        training = ctx.require_const(2, "training_mode")
+        if bool(training.reshape(-1)[0]):
+            raise Unsupported("training_mode=True Dropout is not supported")
     ctx.emit("Identity", ctx.inputs[:1], {}, [ctx.shape(0)], [ctx.dtype(0)])
 
 

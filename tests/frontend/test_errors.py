@@ -199,3 +199,10 @@ def test_dead_unsupported_node_is_not_an_error():
     model = make_model(nodes, [("x", [2, 5])], [("y", None)], {"k": np.array([2], np.int64)})
     graph = load_proto(model)
     assert [op.kind for op in graph.ops] == ["Relu"]
+
+
+def test_training_dropout_unsupported():
+    model = make_model([N("Dropout", ["x", "r", "t"], ["y"], name="drop")], [("x", [2, 5])], [("y", None)],
+                       {"r": np.array(0.5, np.float32), "t": np.array(True)})
+    with pytest.raises(UnsupportedModelError, match="drop: Dropout.*training_mode"):
+        load_proto(model)

@@ -95,3 +95,13 @@ def test_inspect_cli_json(tmp_path):
     assert first["op"] == "Conv" and first["output_shape"] == [1, 64, 192, 256]
     assert first["act_bytes_f32"] == 4 * 64 * 192 * 256 and first["act_bytes_i8"] == 64 * 192 * 256
     assert data == summarize_graph(load_proto(superpoint_onnx()))
+
+
+def test_superlimo_macs_is_superpoint_with_two_input_channels():
+    """SuperLIMo is SuperPoint with a 2-channel input: conv1a counts 2x its 28,311,552 MACs."""
+    from gideon_deploy.frontend import load_model
+    from tests.conftest import MODELS
+    graph = load_model(MODELS / "superlimo_192x256.onnx")
+    assert graph_macs(graph) == 4_168_286_208 + 192 * 256 * 64 * 1 * 9
+    result = CliRunner().invoke(main, ["inspect", str(MODELS / "superlimo_192x256.onnx")])
+    assert result.exit_code == 0 and "4,196,597,760" in result.output
