@@ -14,14 +14,20 @@ op) and is no graph output. The composed map (s, t) is folded like a BatchNorm
 exact), else into the consuming conv(s) when that is exact (no padding, or
 t == 0), else the chain becomes one ``Affine`` op named after its last op.
 s == 1 and t == 0 removes the chain.
+
+A map that cannot fold and is read only by a MaxPool moves past it when every
+s >= 0:  MaxPool(s x + t) = s MaxPool(x) + t, since x -> s x + t is non-decreasing
+(and so is its float rounding, so this is bit-exact; MaxPool's padding is -inf,
+which both sides ignore). It then costs a quarter of the work behind a 2x2 pool,
+and may meet a conv it can fold into.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..ir import Graph, Op
+from ..ir import Graph, Op, Tensor, unique_name
 from ._affine import channel_map, fold_into_consumers, fold_into_producer_of, make_affine
-from ._rewrite import bypass, rewrite, single_consumer
+from ._rewrite import bypass, replace_chain, rewrite, single_consumer
 
 
 def fold_affine(graph: Graph) -> Graph:
@@ -59,5 +65,18 @@ def _fold_chain(graph: Graph, op: Op) -> Graph | None:
         if result is not None:
             return result
     if len(chain) == 1 and op.kind == "Affine":
-        return None
+        return _sink_past_maxpool(graph, op, s)
     return make_affine(graph, chain, x, s, t)
+
+
+def _sink_past_maxpool(graph: Graph, affine: Op, s: np.ndarray) -> Graph | None:
+    """Affine -> MaxPool becomes MaxPool -> Affine (the Affine keeps writing the pool's output)."""
+    pool = single_consumer(graph, affine.outputs[0])
+    if pool is None or pool.kind != "MaxPool" or len(pool.outputs) != 1 or np.any(s < 0):
+        return None
+    out = graph.tensor(pool.outputs[0])
+    pooled = Tensor(unique_name(graph.tensors, f"{out.name}.before_affine"), out.shape, out.dtype)
+    new_pool = pool.replace(inputs=(affine.inputs[0],), outputs=(pooled.name,))
+    new_affine = affine.replace(inputs=(pooled.name,) + affine.inputs[1:], outputs=pool.outputs)
+    tensors = {k: v for k, v in graph.tensors.items() if k != affine.outputs[0]}
+    return replace_chain(graph.replace(tensors=tensors), [affine, pool], [new_pool, new_affine], [pooled])

@@ -79,3 +79,24 @@ def test_bias_add_after_gemm_folds():
     nodes = [helper.make_node("MatMul", ["a", "w"], ["m"], name="matmul"), helper.make_node("Add", ["m", "c"], ["y"], name="add")]
     g = check_equivalent(make_model(nodes, {"a": (3, 6)}, ["y"], inits), [canonicalize, fold_affine])
     assert kinds(g) == ["Gemm"]
+
+
+def _relu_bn_pool_conv(negative_scale: bool):
+    from .builders import bn_node
+    rng = np.random.default_rng(6)
+    inits = {"w": rng.normal(0, 0.3, (4, 4, 3, 3)).astype(np.float32)}
+    nodes = [helper.make_node("Relu", ["x"], ["r"], name="relu"), bn_node("r", "bn", "n", inits, 4, rng),
+             helper.make_node("MaxPool", ["n"], ["p"], name="pool", kernel_shape=[2, 2], strides=[2, 2]),
+             conv_node("p", "w", None, "y")]
+    if negative_scale:
+        inits["bn_g"] = inits["bn_g"] * np.array([1, -1, 1, 1], np.float32)
+    return make_model(nodes, {"x": (1, 4, 8, 8)}, ["y"], inits)
+
+
+def test_affine_moves_past_a_maxpool_when_its_scale_is_not_negative():
+    from gideon_deploy.passes import fold_batchnorm
+    g = check_equivalent(_relu_bn_pool_conv(False), [fold_batchnorm, fold_affine])
+    assert kinds(g) == ["Relu", "MaxPool", "Affine", "Conv"]
+    assert g.ops[2].outputs == ("p",) and g.tensor(g.ops[1].outputs[0]).shape == (1, 4, 4, 4)
+    g = check_equivalent(_relu_bn_pool_conv(True), [fold_batchnorm, fold_affine])
+    assert kinds(g) == ["Relu", "Affine", "MaxPool", "Conv"], "max does not commute with a negative scale"

@@ -54,14 +54,14 @@ def test_fold_leaves_no_batchnorm_and_fuses_every_relu(model_name):
 
 
 def test_superlimo_folds_as_documented():
-    """2 of 10 BNs fold into the 1x1 head convs; the 8 before 3x3 pad-1 convs (or a MaxPool) stay Affine."""
+    """2 of 10 BNs fold into the 1x1 head convs; 8 stay Affine in front of 3x3 pad-1 convs (3 moved past a MaxPool)."""
     g = _after("superlimo_192x256.onnx", len(PASSES))
     kinds = [op.kind for op in g.ops]
     assert kinds.count("Affine") == 8 and kinds.count("Conv") == 12 and kinds.count("L2Norm") == 1
     for op in g.ops:
         if op.kind == "Affine":
             readers = [r for r in g.ops if op.outputs[0] in r.inputs]
-            assert all(r.kind == "MaxPool" or any(r.attrs["pads"]) for r in readers)
+            assert all(r.kind == "Conv" and any(r.attrs["pads"]) for r in readers)
     assert np.all(np.isfinite(g.const(g.op("/detector/detector.1/conv/Conv").inputs[1])))
 
 
