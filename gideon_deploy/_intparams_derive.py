@@ -55,14 +55,24 @@ def weight_scales(g: Graph, op: Op, name: str, channels: int, axis: int) -> np.n
     return scales.copy()
 
 
-def bias_values(g: Graph, op: Op, name: str | None, channels: int) -> np.ndarray:
+def bias_values(g: Graph, op: Op, name: str | None, channels: int, acc_scale: np.ndarray) -> np.ndarray:
+    """int32 biases on the accumulator's grid s_in * s_w[c]; a bias quantized on another grid
+    (an imported QDQ file) is re-rounded onto it here, at compile time."""
     if not name:
         return np.zeros(channels, dtype=np.int32)
     t = g.tensor(name)
     if t.data is None or t.data.dtype != np.int32:
         raise BadInputError(f"op {op.name!r}: bias {name!r} must be constant int32 data "
                             "(scale s_in * s_w): quantize the model first")
-    return np.broadcast_to(t.data.reshape(-1), (channels,)).astype(np.int32)
+    bias = np.broadcast_to(t.data.reshape(-1), (channels,)).astype(np.int64)
+    if t.quant is not None:
+        s_b = np.broadcast_to(np.asarray(t.quant.scale, dtype=np.float64).ravel(), (channels,))
+        if np.any(np.abs(s_b - acc_scale) > 1e-6 * acc_scale):
+            zp = np.broadcast_to(np.asarray(t.quant.zero_point, dtype=np.int64).ravel(), (channels,))
+            bias = np.rint((bias - zp) * s_b / acc_scale).astype(np.int64)
+    if np.abs(bias).max(initial=0) > INT32_MAX:
+        raise UnsupportedModelError(f"op {op.name!r}: bias {name!r} does not fit int32 on the accumulator grid")
+    return bias.astype(np.int32)
 
 
 def check_accumulator(op: Op, weights: np.ndarray, bias: np.ndarray, channels_first: bool) -> None:
@@ -108,7 +118,7 @@ def derive_conv(g: Graph, op: Op) -> ConvParams:
     transpose = op.kind == "ConvTranspose"
     c_out = w.shape[1] * groups if transpose else w.shape[0]
     scales = weight_scales(g, op, op.inputs[1], c_out, 1 if transpose else 0)
-    bias = bias_values(g, op, op.inputs[2] if len(op.inputs) > 2 else None, c_out)
+    bias = bias_values(g, op, op.inputs[2] if len(op.inputs) > 2 else None, c_out, scale_of(qi) * scales)
     weights = np.asarray(w.data, dtype=np.int8)
     check_accumulator(op, weights, bias, channels_first=not transpose)
     m, s = per_channel_multipliers(scale_of(qi) * scales / scale_of(qo))
@@ -144,7 +154,7 @@ def derive_gemm(g: Graph, op: Op) -> ConvParams:
     weights = weights if trans_b else weights.T
     n = weights.shape[0]
     scales = weight_scales(g, op, op.inputs[1], n, 0 if trans_b else 1)
-    bias = bias_values(g, op, op.inputs[2] if len(op.inputs) > 2 else None, n)
+    bias = bias_values(g, op, op.inputs[2] if len(op.inputs) > 2 else None, n, scale_of(qi) * scales)
     check_accumulator(op, weights, bias, channels_first=True)
     m, s = per_channel_multipliers(scale_of(qi) * scales / scale_of(qo))
     lo, hi = activation_bounds(op, qo)

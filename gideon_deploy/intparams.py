@@ -10,8 +10,9 @@ The quantized graph (what quant/ produces and ``derive_params`` reads)
 - Conv / ConvTranspose / Gemm / MatMul weights: constant int8 data, symmetric
   per output channel in [-127, 127]; QuantInfo axis = the output-channel axis
   (Conv 0, ConvTranspose 1, Gemm 0 with transB=1 else 1, MatMul 1), zp 0.
-  Biases: int32 data, scale s_in * s_w per channel, zp 0 (the interpreter takes
-  the int32 values as they are).
+  Biases: int32 data, scale s_in * s_w per channel, zp 0 (taken as they are;
+  a bias whose QuantInfo puts it on another grid is re-rounded onto s_in * s_w
+  by ``derive_params``, so ``ConvParams.bias`` is always on the accumulator grid).
 - Affine scale/bias, PRelu slopes, and constant operands of Add/Sub/Mul/Div/
   Min/Max/Concat: either float32 constants (no quant) or int8/uint8 data with
   a per-tensor QuantInfo (what quant/ produces). A per-channel (along axis 1)
