@@ -100,9 +100,11 @@ def test_conv_row_bands_equal_whole(geo, cut, seed):
             continue
         top_in = r0 * p.stride_h - p.pad_top
         bot_in = (r1 - 1) * p.stride_h - p.pad_top + (p.weights.shape[2] - 1) * p.dilation_h + 1
-        lo, hi = max(top_in, 0), min(bot_in, geo["h"])
+        h = geo["h"]
+        lo, hi = min(max(top_in, 0), h), min(max(bot_in, 0), h)
+        hi = max(hi, lo)  # a band whose window lies wholly in the padding reads no real row
         band = q_inputs["x"][:, :, lo:hi]
-        pads = (lo - top_in, p.pad_left, bot_in - hi, p.pad_right)
+        pads = (max(0, min(bot_in, 0) - top_in), p.pad_left, max(0, bot_in - max(top_in, h)), p.pad_right)
         pieces.append(run_op(qg, op, p, {"x": band}, pads=pads)[out])
     np.testing.assert_array_equal(np.concatenate(pieces, axis=2), ours)
 
