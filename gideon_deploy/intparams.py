@@ -122,6 +122,10 @@ class ConvParams:
     conv_transpose (C_in, C_out/groups, kH, kW); fully_connected (N, K).
     pad_* are ONNX pads [top, left, bottom, right]; output_pad_* only for
     conv_transpose. depth_multiplier = C_out / C_in for depthwise.
+    Affine, and Mul/Add/Sub/Div by a scalar or per-channel constant, also give a
+    ConvParams: kind 'depthwise', weights (C, 1, 1, 1), groups C, applied along
+    axis 1 of a tensor of any rank; the activation operand is the op's
+    non-constant input (inputs[1] for ``c - x`` or ``c * x``).
     """
 
     kind: str
