@@ -90,6 +90,8 @@ def conv_transpose(ctx: NodeCtx) -> None:
         begins, ends = [], []
         for i in range(n):
             total = full[i] - target[i]
+            if out_shape is None:
+                total = max(total, 0)  # as onnxruntime: SAME never pads negatively
             if total < 0:
                 raise Unsupported(f"output_shape {out_shape} needs negative padding")
             if auto_pad == "SAME_UPPER":

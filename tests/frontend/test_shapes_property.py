@@ -82,3 +82,37 @@ def test_resize_matches_ort(mode, coord, nearest_mode, sh, sw, by_sizes):
         check_round_trip(model)
     except UnsupportedModelError as exc:  # a scale that floors a dim to 0
         assert "empty shape" in exc.message
+
+
+@SETTINGS
+@given(st.integers(1, 4), st.integers(1, 3), st.integers(1, 2), st.sampled_from(["NOTSET", "SAME_UPPER", "SAME_LOWER",
+                                                                                  "VALID", "output_shape"]),
+       st.lists(st.integers(0, 2), min_size=4, max_size=4), st.integers(0, 2), st.sampled_from([1, 2]))
+def test_conv_transpose_shapes_match_ort(k, s, d, mode, pads, extra, groups):
+    attrs = dict(kernel_shape=[k, k], strides=[s, s], dilations=[d, d], group=groups)
+    if mode == "NOTSET":
+        attrs["pads"] = [min(p, k - 1) for p in pads]
+        attrs["output_padding"] = [min(extra, s - 1, d - 1 if d > 1 else s - 1)] * 2
+    elif mode == "output_shape":
+        full = [s * (5 - 1) + (k - 1) * d + 1, s * (7 - 1) + (k - 1) * d + 1]
+        attrs["output_shape"] = [max(1, full[0] - extra), max(1, full[1] - extra)]
+    else:
+        attrs["auto_pad"] = mode
+    weight = np.random.default_rng(1).standard_normal((2 * groups, 3, k, k)).astype(np.float32)
+    model = make_model([N("ConvTranspose", ["x", "w"], ["y"], **attrs)], [("x", [1, 2 * groups, 5, 7])],
+                       [("y", None)], {"w": weight})
+    check_round_trip(model)
+
+
+@SETTINGS
+@given(st.lists(st.tuples(st.integers(-12, 12), st.integers(-14, 14), st.sampled_from([1, 2, 3, -1, -2])),
+                min_size=1, max_size=3), st.permutations([0, 1, 2]))
+def test_slice_matches_ort(specs, axes_order):
+    axes = axes_order[:len(specs)]
+    starts, ends, steps = (np.array([s[i] for s in specs], np.int64) for i in range(3))
+    inits = {"s": starts, "e": ends, "a": np.array(axes, np.int64), "t": steps}
+    model = make_model([N("Slice", ["x", "s", "e", "a", "t"], ["y"])], [("x", [4, 6, 9])], [("y", None)], inits)
+    try:
+        check_round_trip(model)
+    except UnsupportedModelError as exc:  # a slice that selects nothing
+        assert "empty shape" in exc.message
