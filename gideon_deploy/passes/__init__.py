@@ -63,8 +63,11 @@ def run_passes(graph: Graph, skip: Iterable[str] = (), dump_dir: str | Path | No
         raise BadInputError(f"unknown pass {', '.join(unknown)}: the passes are {', '.join(PASS_NAMES)}")
     dump = Path(dump_dir) if dump_dir is not None else None
     if dump is not None:
-        dump.mkdir(parents=True, exist_ok=True)
-        (dump / "00_input.txt").write_text(graph.to_text())
+        try:
+            dump.mkdir(parents=True, exist_ok=True)
+            (dump / "00_input.txt").write_text(graph.to_text())
+        except OSError as exc:
+            raise BadInputError(f"--dump-ir {dump}: cannot write there ({exc.strerror or exc})") from None
     for i, p in enumerate(passes, start=1):
         if p.__name__ in skip:
             continue
