@@ -79,6 +79,9 @@ class Call:
     comment: str = ""
     pointer_tables: list[tuple[str, list[str]]] = field(default_factory=list)  # const int8_t *const x[]
     view_of: str | None = None        # a reshape that is free when the plan aliases it to this tensor
+    prefix: str = ""                  # names of this op's structs and arrays start with it
+    rows_function: str | None = None  # the row-band twin (gd_rows_t) for tiled segments
+    rows_args: list[str] = field(default_factory=list)
 
 
 class _Namer:
@@ -193,7 +196,8 @@ def bind_conv(g: Graph, op: Op, p: ConvParams, namer: _Namer) -> Call:
     index = op.inputs.index(x)
     return Call(op.name, op.kind, "gd_conv_s8", ["&{p}", "{band}", f"{{t:{index}}}", "{o:0}"],
                 structs=[Struct("gd_conv_params_t", f"{namer.prefix}_p", fields)],
-                reads=[x], writes=[op.outputs[0]], banded=op.kind == "Conv", macs=macs)
+                reads=[x], writes=[op.outputs[0]], macs=macs,
+                banded=len(g.tensor(x).shape) == 4 and len(g.tensor(op.outputs[0]).shape) == 4)
 
 
 def bind_binary(g: Graph, op: Op, p: AddParams | MulParams | MinMaxParams, namer: _Namer) -> Call:
@@ -208,7 +212,8 @@ def bind_binary(g: Graph, op: Op, p: AddParams | MulParams | MinMaxParams, namer
     ctype = STRUCTS[type(p)]
     fn = ctype.replace("_params_t", "_s8")
     return Call(op.name, op.kind, fn, args, structs=[Struct(ctype, f"{namer.prefix}_p", fields)],
-                reads=reads, writes=[op.outputs[0]], macs=int(math.prod(out_shape)))
+                reads=reads, writes=[op.outputs[0]], macs=int(math.prod(out_shape)),
+                rows_function=fn.replace("_s8", "_rows_s8"), rows_args=[args[0], "{rows}"] + args[1:])
 
 
 def bind_concat(g: Graph, op: Op, p: ConcatParams, namer: _Namer) -> Call:
@@ -227,9 +232,11 @@ def bind_concat(g: Graph, op: Op, p: ConcatParams, namer: _Namer) -> Call:
               ("activation_max", c_int(p.activation_max))]
     reads = [name for name in op.inputs if g.tensor(name).data is None]
     ins = ["NULL" if g.tensor(name).data is not None else f"{{t:{i}}}" for i, name in enumerate(op.inputs)]
-    return Call(op.name, op.kind, "gd_concat_s8", ["&{p}", "{list:" + ",".join(ins) + "}", "{o:0}"],
+    lst = "{list:" + ",".join(ins) + "}"
+    return Call(op.name, op.kind, "gd_concat_s8", ["&{p}", lst, "{o:0}"],
                 structs=[Struct("gd_concat_params_t", f"{namer.prefix}_p", fields)],
-                reads=reads, writes=[op.outputs[0]], pointer_tables=[(consts_name, consts)])
+                reads=reads, writes=[op.outputs[0]], pointer_tables=[(consts_name, consts)],
+                rows_function="gd_concat_rows_s8" if p.axis == 1 else None, rows_args=["&{p}", "{rows}", lst, "{o:0}"])
 
 
 def bind_pool(g: Graph, op: Op, p: PoolParams, namer: _Namer) -> Call:
@@ -274,7 +281,9 @@ def bind_lut(g: Graph, op: Op, p: LutParams, namer: _Namer) -> Call:
     fields += struct_fields(p, namer, "")
     return Call(op.name, op.kind, "gd_lut_s8", ["&{p}", "{t:0}", "{o:0}"],
                 structs=[Struct("gd_lut_params_t", f"{namer.prefix}_p", fields)],
-                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=count)
+                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=count,
+                rows_function="gd_lut_rows_s8" if p.channel_axis in (None, 1) else None,
+                rows_args=["&{p}", "{rows}", "{t:0}", "{o:0}"])
 
 
 def bind_axis_op(g: Graph, op: Op, p: SoftmaxParams | L2NormParams, namer: _Namer) -> Call:
@@ -285,14 +294,17 @@ def bind_axis_op(g: Graph, op: Op, p: SoftmaxParams | L2NormParams, namer: _Name
     ctype, fn = (("gd_softmax_params_t", "gd_softmax_s8") if isinstance(p, SoftmaxParams)
                  else ("gd_l2norm_params_t", "gd_l2norm_s8"))
     return Call(op.name, op.kind, fn, ["&{p}", "{t:0}", "{o:0}"], structs=[Struct(ctype, f"{namer.prefix}_p", fields)],
-                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=int(math.prod(shape)) * 3)
+                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=int(math.prod(shape)) * 3,
+                rows_function=fn.replace("_s8", "_rows_s8") if axis == 1 and len(shape) == 4 else None,
+                rows_args=["&{p}", "{rows}", "{t:0}", "{o:0}"])
 
 
 def bind_requant(g: Graph, op: Op, p: RequantParams, namer: _Namer) -> Call:
     count = g.tensor(op.outputs[0]).size
     return Call(op.name, op.kind, "gd_requant_s8", ["&{p}", "{t:0}", "{o:0}", c_int(count)],
                 structs=[Struct("gd_requant_params_t", f"{namer.prefix}_p", struct_fields(p, namer, ""))],
-                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=count)
+                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=count,
+                rows_function="gd_requant_rows_s8", rows_args=["&{p}", "{rows}", "{t:0}", "{o:0}"])
 
 
 BINDERS = {ConvParams: bind_conv, AddParams: bind_binary, MulParams: bind_binary, MinMaxParams: bind_binary,
@@ -313,6 +325,8 @@ def bind_op(g: Graph, op: Op, params: Any, prefix: str) -> list[Call]:
         if binder is None:
             raise UnsupportedModelError(f"op {op.name!r}: {type(params).__name__} has no C kernel binding")
         calls = [binder(g, op, params, namer)]
+    for c in calls:
+        c.prefix = prefix
     calls[0].arrays = namer.arrays + calls[0].arrays
     calls[0].structs = namer.structs + calls[0].structs
     return calls

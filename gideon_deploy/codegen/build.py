@@ -58,6 +58,18 @@ def build_qemu(build: Path, out: Path, layers: bool = False) -> Path:
     return out
 
 
+def build_stm32n6(build: Path, out: Path) -> Path:
+    """The STM32N6570-DK stub ELF (release build: no guards), linked with the generated stm32n6.ld."""
+    fw = build / "firmware" / "stm32n6"
+    sources = [fw / "startup_stm32n6.c", fw / "board.c", fw / "main.c", build / "gd_model.c",
+               build / "gd_weights.c", *sorted((build / "kernels").glob("*.c"))]
+    cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, "-DGD_USE_SECTIONS", f"-I{build}", f"-I{build / 'kernels'}",
+           "-nostdlib", "-nostartfiles", "-T", str(fw / "stm32n6.ld"), "-Wl,--gc-sections",
+           f"-Wl,-Map={out.with_suffix('.map')}", *map(str, sources), "-o", str(out), "-lm", "-lc", "-lgcc"]
+    run_tool(cmd, what="STM32N6 build")
+    return out
+
+
 def write_inputs(work: Path, samples: Sequence[Sequence[np.ndarray]], layers: bool) -> None:
     work.mkdir(parents=True, exist_ok=True)
     for old in work.glob("*.bin"):

@@ -36,29 +36,27 @@ class Stages:
     seconds: dict[str, float]
 
 
-def quantize_stage(folded: Graph, calibration: str | Path | None, samples: int | None) -> Graph:
-    """quant.quantize_model with the default calibration (calibrate + quantize_graph before it lands)."""
-    from .. import quant
-    from ..paths import shared_dir
+def quantize_stage(folded: Graph, calibration: str | Path | None, samples: int | None) -> tuple[Graph, dict]:
+    """quant.quantize_model with the default calibration (../shared/images/calib unless given)."""
+    from ..quant import quantize_model
 
-    if hasattr(quant, "quantize_model"):
-        source = calibration or quant.default_calibration_source()
-        qgraph, *_ = quant.quantize_model(folded, source, samples=samples)
-        return qgraph
-    from ..quant.calibrate import calibrate
-    from ..quant.quantize import quantize_graph
-
-    source = Path(calibration) if calibration else shared_dir() / "images" / "calib"
-    if not source.exists():
-        raise BadInputError(f"calibration data {source} does not exist: pass --calibration DIR")
-    return quantize_graph(folded, calibrate(folded, source, samples=samples, quiet=True).ranges)
+    qgraph, params, _report = quantize_model(folded, calibration, samples=samples, quiet=True)
+    return qgraph, params
 
 
 def op_cost(qgraph: Graph, plan: Any, target: Any) -> dict[str, float]:
-    """Estimated seconds per op (the NPU latency model, cost.estimate) for the call-site comments."""
-    from ..cost import estimate
+    """Estimated seconds per op (the NPU latency model, cost.estimate) for the call-site comments.
 
-    return {layer.name: layer.time_us * 1e-6 for layer in estimate(qgraph, plan, target).layers}
+    {} when the latency model cannot run (e.g. its fitted coefficients are missing): the
+    estimate only annotates the generated code.
+    """
+    from ..cost import estimate
+    from ..errors import GideonError
+
+    try:
+        return {layer.name: layer.time_us * 1e-6 for layer in estimate(qgraph, plan, target).layers}
+    except GideonError:
+        return {}
 
 
 def run_stages(model: str | Path, target_name: str = "stm32n6",
@@ -67,7 +65,6 @@ def run_stages(model: str | Path, target_name: str = "stm32n6",
                tile: str = "auto") -> Stages:
     """load -> fold -> quantize -> derive_params -> plan -> cost."""
     from ..frontend import load_model
-    from ..intparams import derive_params
     from ..passes import fold_model
     from ..plan.planner import plan_graph
     from ..target import load_target
@@ -78,8 +75,7 @@ def run_stages(model: str | Path, target_name: str = "stm32n6",
     folded = fold_model(graph)
     t["load+fold"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    qgraph = quantize_stage(folded, calibration, samples)
-    params = derive_params(qgraph)
+    qgraph, params = quantize_stage(folded, calibration, samples)
     t["quantize"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     target = load_target(target_name)

@@ -101,6 +101,7 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
                        "firmware/qemu-mps3-an547", skip=("hello.c",))
     manifest = build_manifest(qgraph, plan, target, slots, arenas, layers, ctx["weights_bytes"])
     manifest["keypoints"] = ctx["kp"]
+    manifest["weight_pools"] = sorted(set(pools_of.values()))
     (out / "gd_build.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     files.append("gd_build.json")
     return Generated(out, files, arenas, ctx["weights_bytes"], sum(len(s["lines"]) for s in sites), manifest)
@@ -132,9 +133,12 @@ def check_int8(g: Graph) -> None:
 def tensor_slots(g: Graph, plan: Any) -> dict[str, TensorSlot]:
     """Every activation (and line buffer) with its pool, offset and size from the plan."""
     slots: dict[str, TensorSlot] = {}
+    internal = {t for seg in plan.segments for t in seg.rows}
     names = [t.name for t in g.activations()] + sorted(k for k in plan.placements if "@rows" in k)
     for i, name in enumerate(names):
         p = plan.placements.get(name)
+        if p is None and name in internal:
+            continue  # lives only in its rolling line buffer <name>@rows
         if p is None:
             raise InternalError(f"the plan has no placement for tensor {name!r}")
         note = f", view of {p.alias_of}" if p.alias_of else (", rolling line buffer" if "@rows" in name else "")
@@ -193,10 +197,15 @@ def time_text(cost: Mapping[str, float], ops) -> str:
     return f", est. {sum(known) * 1e6:.1f} us" if known else ""
 
 
-def resolve(c: Call, g: Graph, ins: list[str], outs: list[str], band: str | None) -> str:
-    """The C text of one call: {p...} -> struct names, {t:i}/{o:i} -> tensors, {band}."""
+def resolve(c: Call, g: Graph, ins: list[str], outs: list[str], band: str | None = None,
+            rows: dict[str, str] | None = None) -> str:
+    """The C text of one call: {p...} -> struct names, {t:i}/{o:i} -> tensors, {band}, {rows}.
+
+    With ``rows`` (placeholder -> gd_rows_t literal) the row-band twin of the kernel is called.
+    """
     op = g.op(c.op)
-    prefix = c.structs[-1].name.rsplit("_p", 1)[0] if c.structs else ""
+    prefix = c.prefix
+    function, templates = (c.rows_function, c.rows_args) if rows is not None else (c.function, c.args)
 
     def sub(m: re.Match) -> str:
         key = m.group(1)
@@ -204,6 +213,8 @@ def resolve(c: Call, g: Graph, ins: list[str], outs: list[str], band: str | None
             return f"{prefix}_{key}"
         if key == "band":
             return band or "NULL"
+        if rows is not None and key in rows:
+            return rows[key]
         if key.startswith("t:"):
             return ins[int(key[2:])]
         if key.startswith("o:"):
@@ -211,13 +222,13 @@ def resolve(c: Call, g: Graph, ins: list[str], outs: list[str], band: str | None
         raise InternalError(f"op {op.name!r}: bad call template {key!r}")
 
     args = []
-    for a in c.args:
+    for a in templates:
         if a.startswith("{list:"):
             items = [ins[int(x[3:-1])] if x.startswith("{t:") else x for x in a[6:-1].split(",")]
             args.append("(const int8_t *const[]){" + ", ".join(items) + "}")
         else:
             args.append(re.sub(r"\{([^{}]+)\}", sub, a))
-    return f"{c.function}({', '.join(args)});"
+    return f"{function}({', '.join(args)});"
 
 
 def whole_call(g: Graph, c: Call, slots: Mapping[str, TensorSlot]) -> list[str]:

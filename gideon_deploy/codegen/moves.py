@@ -36,7 +36,9 @@ def requant_call(op: Op, namer: _Namer, rq: RequantParams, count: int, out_index
                  [f"&{{p{suffix}}}", f"{{o:{out_index}}}", f"{{o:{out_index}}}", c_int(count)],
                  structs=[Struct("gd_requant_params_t", f"{namer.prefix}_p{suffix}",
                                  struct_fields(rq, namer, f"rq{out_index}_"))],
-                 writes=[op.outputs[out_index]], comment="in-place rescale")]
+                 writes=[op.outputs[out_index]], comment="in-place rescale",
+                 rows_function="gd_requant_rows_s8",
+                 rows_args=[f"&{{p{suffix}}}", "{rows_inplace}", f"{{o:{out_index}}}", f"{{o:{out_index}}}"])]
 
 
 def bind_move(g: Graph, op: Op, p: MoveParams, namer: _Namer) -> list[Call]:
@@ -56,6 +58,12 @@ def bind_move(g: Graph, op: Op, p: MoveParams, namer: _Namer) -> list[Call]:
     elif kind == "slice":
         start = sum(s * st for s, st in zip(p.starts, strides))
         calls = [gather_call(op, namer, "", out_shape, [a * b for a, b in zip(p.steps, strides)], start, 0)]
+        if len(in_shape) == 4 and p.starts[2] == 0 and p.steps[2] == 1 and out_shape[2] == in_shape[2]:
+            fields = [("c0", c_int(p.starts[1])), ("c_step", c_int(p.steps[1])), ("x0", c_int(p.starts[3])),
+                      ("x_step", c_int(p.steps[3])), ("in_w", c_int(in_shape[3]))]
+            calls[0].structs.append(Struct("gd_slice_params_t", f"{namer.prefix}_ps", fields))
+            calls[0].rows_function = "gd_slice_rows_s8"
+            calls[0].rows_args = ["&{ps}", "{rows}", "{t:0}", "{o:0}"]
     elif kind == "gather":
         calls = bind_gather(op, namer, p, in_shape, strides)
     elif kind == "split":
@@ -74,7 +82,8 @@ def bind_move(g: Graph, op: Op, p: MoveParams, namer: _Namer) -> list[Call]:
                   ("blocksize", c_int(p.blocksize)), ("crd", "1" if p.mode == "CRD" else "0")]
         calls = [Call(op.name, op.kind, "gd_depth_to_space_s8", ["&{p}", "{t:0}", "{o:0}"],
                       structs=[Struct("gd_depth_to_space_params_t", f"{namer.prefix}_p", fields)],
-                      reads=[op.inputs[0]], writes=[op.outputs[0]])]
+                      reads=[op.inputs[0]], writes=[op.outputs[0]],
+                      rows_function="gd_depth_to_space_rows_s8", rows_args=["&{p}", "{rows}", "{t:0}", "{o:0}"])]
     else:
         raise UnsupportedModelError(f"op {op.name!r}: data movement {kind!r} has no C kernel yet")
     return calls + requant_call(op, namer, p.requant[0], count)

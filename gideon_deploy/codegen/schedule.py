@@ -1,9 +1,8 @@
 """The banded schedule of a tiled segment, as kernel calls on rolling line buffers.
 
-It replays the planner's simulation (plan/tiling.py, ``plan_segment``) exactly: in band
-i of N every segment output T advances to row ceil(i * H_T / N); walking the ops
-backwards, each op computes the rows [done, need) its consumers still lack. The ops
-then run forwards on those row ranges. Intermediate tensors live in their line buffers
+The row ranges are the planner's own (plan/tiling.py ``band_schedule``, from which it
+sized the line buffers): per band, each op computes output rows [r0, r1) in execution
+order. Intermediate tensors live in their line buffers
 ``<t>@rows`` of ``rows(t)`` rows, addressed modulo rows(t) by the kernels; segment
 inputs and outputs are whole tensors (rows = height, so the modulo is the identity).
 """
@@ -13,36 +12,15 @@ from typing import Any, Mapping
 
 from ..errors import UnsupportedModelError
 from ..ir import Graph
-from ..plan.tiling import row_map
+from ..plan.tiling import band_schedule as band_schedule_of
 from .bindings import Call
+
+MAX_ROW_INPUTS = 8  # GD_ROWS_MAX_INPUTS in gd_kernels.h
 
 
 def band_ranges(g: Graph, seg: Any) -> list[list[tuple[str, int, int]]]:
-    """Per band, the (op, row_begin, row_end) to run, in forward order."""
-    oplist = [g.op(o) for o in seg.ops]
-    produced = {op.outputs[0] for op in oplist}
-    maps = {op.name: row_map(g, op) for op in oplist}
-    height = {t: g.tensor(t).shape[2] for t in produced}
-    done = {t: 0 for t in produced}
-    bands = []
-    for i in range(1, seg.bands + 1):
-        need_hi = {t: 0 for t in produced}
-        for t in seg.outputs:
-            need_hi[t] = max(done[t], -(-i * height[t] // seg.bands))
-        runs = []
-        for op in reversed(oplist):
-            t = op.outputs[0]
-            hi = min(max(need_hi[t], done[t]), height[t])
-            if hi <= done[t]:
-                continue
-            for src in maps[op.name].rows_in:
-                _, hi_in = maps[op.name].window(done[t], hi)
-                if src in produced:
-                    need_hi[src] = max(need_hi[src], hi_in)
-            runs.append((op.name, done[t], hi))
-            done[t] = hi
-        bands.append(runs[::-1])
-    return bands
+    """Per band, the (op, row_begin, row_end) to run, in execution order: the planner's own schedule."""
+    return band_schedule_of(g, list(seg.ops), seg.bands)
 
 
 def band_schedule(g: Graph, seg: Any, calls: Mapping[str, list[Call]], slots: Mapping[str, Any]) -> list[str]:
@@ -52,22 +30,35 @@ def band_schedule(g: Graph, seg: Any, calls: Mapping[str, list[Call]], slots: Ma
     def buffer(t: str) -> tuple[str, int]:
         if t in seg.rows:
             return slots[f"{t}@rows"].cid, int(seg.rows[t])
-        return slots[t].cid, g.tensor(t).shape[2]
+        if t in slots:
+            return slots[t].cid, g.tensor(t).shape[2]
+        return "NULL", g.tensor(t).shape[2] if len(g.tensor(t).shape) == 4 else 1  # a constant operand
 
     lines = []
     for i, runs in enumerate(band_ranges(g, seg)):
         lines.append(f"/* band {i + 1}/{seg.bands} */")
         for name, r0, r1 in runs:
-            op_calls = calls[name]
-            if len(op_calls) != 1 or not op_calls[0].banded:
-                raise UnsupportedModelError(
-                    f"op {name!r} ({g.op(name).kind}) is in tiled segment {seg.name!r} but its C kernel "
-                    "runs on whole tensors only; plan without tiling (--tile off) for now")
-            c = op_calls[0]
             op = g.op(name)
-            src, in_rows = buffer(c.reads[0])
+            ins, in_rows = zip(*(buffer(n) if n else ("NULL", 1) for n in op.inputs))
             dst, out_rows = buffer(op.outputs[0])
-            ins = [src if n == c.reads[0] else "NULL" for n in op.inputs]
-            band = f"&(const gd_band_t){{{r0}, {r1}, {in_rows}, {out_rows}}}"
-            lines.append(resolve(c, g, ins, [dst], band))
+            for c in calls[name]:
+                lines.append(banded_call(g, seg, op, c, list(ins), list(in_rows), dst, out_rows, r0, r1, resolve))
     return lines
+
+
+def banded_call(g: Graph, seg: Any, op: Any, c: Call, ins: list[str], in_rows: list[int], dst: str,
+                out_rows: int, r0: int, r1: int, resolve) -> str:
+    if c.banded:
+        src_rows = in_rows[op.inputs.index(c.reads[0])]
+        ins = [x if n == c.reads[0] else "NULL" for n, x in zip(op.inputs, ins)]
+        return resolve(c, g, ins, [dst], f"&(const gd_band_t){{{r0}, {r1}, {src_rows}, {out_rows}}}")
+    if c.rows_function is None or len(in_rows) > MAX_ROW_INPUTS:
+        raise UnsupportedModelError(
+            f"op {op.name!r} ({op.kind}) is in tiled segment {seg.name!r} but its C kernel runs on whole "
+            "tensors only; plan without tiling (--tile off) for now")
+    _, ch, h, w = g.tensor(op.outputs[0]).shape
+    rows_list = ", ".join(str(r) for r in list(in_rows) + [1] * (MAX_ROW_INPUTS - len(in_rows)))
+    rows = f"&(const gd_rows_t){{{r0}, {r1}, {ch}, {h}, {w}, {{{rows_list}}}, {out_rows}}}"
+    inplace = ", ".join(str(out_rows) for _ in range(MAX_ROW_INPUTS))
+    rows_inplace = f"&(const gd_rows_t){{{r0}, {r1}, {ch}, {h}, {w}, {{{inplace}}}, {out_rows}}}"
+    return resolve(c, g, ins, [dst], rows={"rows": rows, "rows_inplace": rows_inplace})

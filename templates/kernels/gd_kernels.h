@@ -19,6 +19,19 @@ typedef struct {
     int32_t in_rows, out_rows;   /* rows the buffers hold; row y lives in slot y % rows */
 } gd_band_t;
 
+/* Row-band execution of the row-local ops that are not windows (element-wise, over channels):
+ * output rows [row_begin, row_end) of a [channels][height][width] tensor; every buffer holds
+ * `rows` rows addressed modulo rows (rows = height for a whole tensor). Inputs broadcast
+ * along H (height 1) hold one row. */
+#define GD_ROWS_MAX_INPUTS 8
+
+typedef struct {
+    int32_t row_begin, row_end;
+    int32_t channels, height, width;   /* of the output */
+    int32_t in_rows[GD_ROWS_MAX_INPUTS]; /* rows held by each input buffer, by op input index */
+    int32_t out_rows;
+} gd_rows_t;
+
 /* RequantParams: y = clamp(requantize(x + input_offset, multiplier, shift) + output_offset). */
 typedef struct {
     int32_t input_offset, left_shift, output_offset, multiplier, shift, activation_min, activation_max;
@@ -135,6 +148,11 @@ typedef struct {
     int32_t out_shape[4], in_strides[4], start;
 } gd_gather_params_t;
 
+/* A Slice of channels and columns only (row-local): y[c, h, x] = x[c0 + c*c_step, h, x0 + x*x_step]. */
+typedef struct {
+    int32_t c0, c_step, x0, x_step, in_w;
+} gd_slice_params_t;
+
 typedef struct {
     int32_t out_c, in_h, in_w, blocksize, crd;  /* crd: mode CRD (else DCR, ONNX's default) */
 } gd_depth_to_space_params_t;
@@ -152,8 +170,24 @@ void gd_resize_nearest_s8(const gd_resize_params_t *p, const int8_t *input, int8
 void gd_lut_s8(const gd_lut_params_t *p, const int8_t *input, int8_t *output);
 void gd_softmax_s8(const gd_softmax_params_t *p, const int8_t *input, int8_t *output);
 void gd_l2norm_s8(const gd_l2norm_params_t *p, const int8_t *input, int8_t *output);
+void gd_softmax_vector_s8(const gd_softmax_params_t *p, const int8_t *input, size_t in_stride, int8_t *output,
+                          size_t out_stride);
+void gd_l2norm_vector_s8(const gd_l2norm_params_t *p, const int8_t *input, size_t in_stride, int8_t *output,
+                         size_t out_stride);
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
 void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const int8_t *input, int8_t *output);
+
+/* The same kernels on row bands (tiled segments), see gd_rows_t. */
+void gd_add_rows_s8(const gd_add_params_t *p, const gd_rows_t *r, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_mul_rows_s8(const gd_mul_params_t *p, const gd_rows_t *r, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_minmax_rows_s8(const gd_minmax_params_t *p, const gd_rows_t *r, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_lut_rows_s8(const gd_lut_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
+void gd_requant_rows_s8(const gd_requant_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
+void gd_concat_rows_s8(const gd_concat_params_t *p, const gd_rows_t *r, const int8_t *const *inputs, int8_t *output);
+void gd_softmax_rows_s8(const gd_softmax_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
+void gd_l2norm_rows_s8(const gd_l2norm_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
+void gd_slice_rows_s8(const gd_slice_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
+void gd_depth_to_space_rows_s8(const gd_depth_to_space_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
 
 #endif /* GD_KERNELS_H */

@@ -1,0 +1,49 @@
+"""The firmware trees of a BUILD: the STM32N6570-DK stub and the QEMU mps3-an547 runner.
+
+``write_firmware`` copies firmware/stm32n6 (startup, board hooks, run loop, Makefile) into
+BUILD/firmware/stm32n6 and generates its linker script from the target's pools and the
+plan's arenas (templates/firmware/stm32n6.ld.j2); the QEMU tree is copied by ``generate``.
+"""
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import jinja2
+
+from ..ir import Graph
+from ..paths import templates_dir
+from .emit import Generated, c_string, copy_tree, firmware_dir
+
+APP_POOL = "cpuRAM1"  # ST leaves AXISRAM1 to the application: code, data and stack go there
+
+
+def linker_regions(plan: Any, target: Any, generated: Generated) -> list[dict]:
+    weight_pools = {p.pool for p in plan.weights.values()} | set(generated.manifest.get("weight_pools", []))
+    regions = []
+    for name, pool in sorted(target.pools.items(), key=lambda kv: kv[1].base):
+        regions.append({"name": name, "base": f"0x{pool.base:08X}", "size": str(pool.size),
+                        "attr": "rx" if pool.read_only else "rwx", "arena": generated.arenas.get(name, 0),
+                        "weights": name in weight_pools})
+    return regions
+
+
+def write_firmware(out: Path, qgraph: Graph, plan: Any, target: Any, generated: Generated) -> list[str]:
+    dst = out / "firmware" / "stm32n6"
+    files = copy_tree(firmware_dir() / "stm32n6", dst, "firmware/stm32n6")
+    for extra in ("Makefile", "README.md"):
+        src = firmware_dir() / "stm32n6" / extra
+        if src.is_file():
+            shutil.copyfile(src, dst / extra)
+            files.append(f"firmware/stm32n6/{extra}")
+    app = APP_POOL if APP_POOL in target.pools else sorted(target.pools)[0]
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(templates_dir() / "firmware")),
+                             undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+                             keep_trailing_newline=True)
+    text = env.get_template("stm32n6.ld.j2").render(
+        model_name=c_string(qgraph.name), target_name=target.name, app=app,
+        regions=linker_regions(plan, target, generated))
+    (dst / "stm32n6.ld").write_text(text)
+    files.append("firmware/stm32n6/stm32n6.ld")
+    return files
