@@ -12,6 +12,8 @@ MODULES = [
     "eval",
     "inspect",
     "run",
+    "quantize",
+    "codegen",
 ]
 
 
