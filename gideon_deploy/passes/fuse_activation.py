@@ -1,4 +1,4 @@
-"""fuse_activation: Relu / Clip (Relu6, HardTanh) into the op producing their input.
+"""fuse_activation: Relu / Clip (Relu6, HardTanh) and HardSigmoid into the op producing their input.
 
 Each activation here is a clamp, and clamps compose by intersecting intervals:
 

@@ -1,6 +1,8 @@
 """The pass list, the fixed-point driver, verification after each pass and the IR dumps."""
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -24,7 +26,8 @@ def test_pass_list_is_explicit_and_named_as_the_files():
                           "fold_batchnorm", "fold_affine", "fuse_activation", "remove_dead"]
     for p in PASSES:
         assert p.__module__ == f"gideon_deploy.passes.{p.__name__}"
-        assert len(p.__module__) and (p.__doc__ or __import__(p.__module__, fromlist=["x"]).__doc__)
+        doc = sys.modules[p.__module__].__doc__
+        assert doc and doc.startswith(p.__name__), f"{p.__name__}: the module docstring states the algebra"
 
 
 def test_rewrite_raises_when_a_rule_never_converges():
