@@ -22,7 +22,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 import onnx
-from onnx import TensorProto, helper, numpy_helper
+from onnx import helper, numpy_helper
 
 from ..errors import InternalError
 from ..ir import Graph, Op, unique_name

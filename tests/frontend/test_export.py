@@ -7,7 +7,7 @@ import numpy as np
 import onnx
 import pytest
 
-from gideon_deploy.frontend import export_onnx, load_proto, run_float
+from gideon_deploy.frontend import export_onnx, run_float
 from gideon_deploy.ir import Graph, Op, Tensor
 from tests.frontend.onnx_build import check_round_trip
 
