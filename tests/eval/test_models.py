@@ -96,3 +96,17 @@ def test_metadata_adaptive_threshold_is_used(shared, tmp_path):
     assert adaptive["float32"]["rep_i"] == fixed["float32"]["rep_i"]
     assert ema["adaptive_source"].startswith("per-sequence")
     assert ema["float32"]["rep_i"] != fixed["float32"]["rep_i"]
+
+
+@pytest.mark.slow
+def test_cli_eval_on_a_fake_hpatches_tree(shared, tmp_path):
+    from .test_datasets import fake_hpatches
+
+    fake_hpatches(tmp_path / "hp", np.random.default_rng(1))
+    out = tmp_path / "hp.json"
+    res = CliRunner().invoke(main, ["eval", str(MODELS / "alike-t_192x256.onnx"), "--hpatches",
+                                    str(tmp_path / "hp"), "--threshold", "0.005", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    data = json.loads(out.read_text())
+    assert data["pairs"] == {"illumination": 5, "viewpoint": 5}
+    assert data["dataset"] == "hpatches:hp" and data["threshold"] == 0.005
