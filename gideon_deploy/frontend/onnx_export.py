@@ -192,6 +192,10 @@ def _emit_l2norm(b: _Builder, op: Op, outputs: list[str]) -> None:
 
 def _emit_op(b: _Builder, op: Op) -> None:
     clamp = op.attrs.get("clamp")
+    if clamp is not None and op.kind == "Clip":  # a clamp on a Clip narrows its bounds
+        lo = max(float(op.attrs.get("min", -math.inf)), float(clamp[0]))
+        hi = min(float(op.attrs.get("max", math.inf)), float(clamp[1]))
+        op = op.replace(attrs={**op.attrs, "min": lo, "max": hi})
     if clamp is None or op.kind == "Clip":
         _emit(b, op, list(op.outputs))
         return

@@ -89,3 +89,10 @@ def test_zoo_models_round_trip(name, options):
     if name == "superpoint":
         from gideon_deploy.macs import graph_macs
         assert graph_macs(graph) == 4_168_286_208
+
+
+def test_clamp_on_clip_narrows_bounds():
+    op = Op("Clip", "c", ("x",), ("y",), dict(min=-1.0, max=math.inf, clamp=(0.0, 6.0)))
+    graph = _graph([op], [Tensor("x", (2, 3)), Tensor("y", (2, 3))])
+    x = np.array([[-3, -0.5, 0.5], [5, 7, 100]], np.float32)
+    np.testing.assert_array_equal(run_float(graph, {"x": x})["y"], np.clip(x, 0, 6))
