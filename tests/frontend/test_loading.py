@@ -134,3 +134,21 @@ def test_unsorted_nodes_and_constant_output():
     assert [op.kind for op in graph.ops] == ["Relu", "Add"]
     assert graph.tensors["shape"].is_const
     assert run_float(graph, random_feeds(graph))["shape"].tolist() == [2, 3]
+
+
+def test_paddle_style_resize_sizes_subgraph_folds():
+    """Paddle2ONNX: sizes = Concat(Shape[:2], Cast(Cast(Shape[2:4], float) * 2, int64)) -> Resize(sizes)."""
+    i64 = lambda *v: np.array(v, np.int64)  # noqa: E731
+    nodes = [N("Shape", ["x"], ["s"]),
+             N("Slice", ["s", "b0", "b2", "a0"], ["nc"]), N("Slice", ["s", "b2", "b4", "a0"], ["hw"]),
+             N("Cast", ["hw"], ["hwf"], to=TensorProto.FLOAT), N("Mul", ["hwf", "two"], ["hw2"]),
+             N("Cast", ["hw2"], ["hw2i"], to=TensorProto.INT64), N("Concat", ["nc", "hw2i"], ["sizes"], axis=0),
+             N("Resize", ["x", "", "", "sizes"], ["r"], mode="nearest", coordinate_transformation_mode="asymmetric",
+               nearest_mode="floor"),
+             N("Shape", ["r"], ["rs"]), N("Slice", ["rs", "b0", "b1", "a0"], ["n"]),
+             N("Concat", ["n", "minus1"], ["flat"], axis=0), N("Reshape", ["r", "flat"], ["y"])]
+    inits = {"b0": i64(0), "b1": i64(1), "b2": i64(2), "b4": i64(4), "a0": i64(0),
+             "two": np.array([2.0], np.float32), "minus1": i64(-1)}
+    graph = check_round_trip(make_model(nodes, [("x", [1, 3, 5, 7])], [("y", None)], inits, opset=13))
+    assert [op.kind for op in graph.ops] == ["Resize", "Reshape"]
+    assert graph.ops[0].attrs["sizes"] == (1, 3, 10, 14) and graph.ops[1].attrs["shape"] == (1, 420)
