@@ -107,3 +107,21 @@ def test_every_params_type_is_frozen_dataclass_with_c_names():
     for cls in PARAM_TYPES:
         for name in cls.__dataclass_fields__:
             assert name.isidentifier() and name == name.lower(), (cls, name)
+
+
+def test_float32_and_float64_gemm_paths_agree(monkeypatch):
+    from gideon_deploy.interp import _conv
+
+    b = Builder(3)
+    x = b.input("x", (1, 8, 9, 9))
+    out = b.op("Conv", [x, b.weight("w", (6, 8, 3, 3)), b.weight("b", (6,), 0.2)],
+               dict(kernel_shape=(3, 3), strides=(1, 1), pads=(1, 1, 1, 1), dilations=(1, 1), group=1))
+    qg, params, q_inputs = quantized_case(b, out)
+    assert _conv.gemm_dtype(params[out].weights) is np.float32
+    y32 = run_int8(qg, params, q_inputs)[out]
+    monkeypatch.setattr(_conv, "gemm_dtype", lambda w, axis=0: np.float64)
+    np.testing.assert_array_equal(run_int8(qg, params, q_inputs)[out], y32)
+    # a layer whose worst case reaches 2^24 takes float64 by itself
+    big = np.full((2, 600, 1, 1), 127, np.int8)
+    monkeypatch.undo()
+    assert _conv.gemm_dtype(big) is np.float64
