@@ -49,3 +49,50 @@ def quantize_model(graph: Graph, calib_source: str | Path | None = None, observe
                           sqnr_threshold_db=sqnr_threshold_db, meta=meta)
     report["calibration_seconds"] = round(cal.seconds, 3)
     return qgraph, params, report
+
+
+def write_atomically(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise BadInputError(f"output folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=str(folder))
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def quantize_file(model: str | Path, output: str | Path, calib_source: str | Path | None = None,
+                  observer: str = "minmax", samples: int | None = None, quiet: bool = False,
+                  input_shapes=None, report_samples: int = 8, report_path: str | Path | None = None,
+                  sqnr_threshold_db: float = 20.0, fixed_nonlinear: bool = False) -> dict[str, Any]:
+    """Load, fold (``fold_for_int8``), calibrate, quantize MODEL; write the QDQ ONNX (and JSON report) atomically."""
+    from ..frontend import load_model
+    from .prefold import fold_for_int8
+    from .qdq import export_qdq
+    from .report import report_json
+
+    if not str(output).endswith(".onnx"):
+        raise BadInputError(f"output {output} must end in .onnx (e.g. model.qdq.onnx)")
+    graph = load_model(str(model), input_shapes=input_shapes or None)
+    if any(op.kind in ("QuantizeLinear", "DequantizeLinear") for op in graph.ops):
+        raise BadInputError(f"{model} is already quantized (it has QuantizeLinear/DequantizeLinear); "
+                            "give the float model")
+    folded = fold_for_int8(graph)
+    qgraph, _params, report = quantize_model(folded, calib_source, observer=observer, samples=samples,
+                                             quiet=quiet, report_samples=report_samples,
+                                             fixed_nonlinear=fixed_nonlinear, sqnr_threshold_db=sqnr_threshold_db)
+    report["model"] = str(model)
+    write_atomically(output, export_qdq(qgraph).SerializeToString())
+    if report_path is not None:
+        clean = {k: v for k, v in report.items() if k != "calibration_seconds"}  # deterministic JSON
+        write_atomically(report_path, report_json(clean).encode())
+    return report

@@ -54,10 +54,9 @@ def activation_qparams(lo: float, hi: float) -> tuple[np.float32, np.int8]:
     lo, hi = min(float(lo), 0.0), max(float(hi), 0.0)
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise BadInputError(f"activation range [{lo}, {hi}] is not finite")
-    scale = np.float32((hi - lo) / 255.0) if hi > lo else np.float32(1 / 255)
-    if scale == 0:
-        scale = np.float32(1 / 255)
-    zp = int(np.clip(round(-128.0 - lo / float(scale)), -128, 127))
+    exact = (hi - lo) / 255.0 if hi > lo else 1 / 255
+    scale = np.float32(exact) if np.float32(exact) > 0 else np.float32(1 / 255)
+    zp = int(np.clip(round(-128.0 - lo / exact), -128, 127))  # from the float64 step: robust to float32 rounding
     return scale, np.int8(zp)
 
 
@@ -141,23 +140,31 @@ def choose_activation_quant(graph: Graph, ranges: Mapping[str, tuple[float, floa
         raise BadInputError(f"no calibrated range for tensor(s) {', '.join(missing[:5])}: "
                             "calibrate the same (folded) graph you quantize")
     groups = _Groups()
+    derived: set[str] = set()  # values copied or selected from their group's other members
     for op in graph.ops:
         data_in = [n for n in op.inputs if _is_activation(graph, n)]
         outs = [n for n in op.outputs if _is_activation(graph, n)]
         if op.kind in PASS_THROUGH and data_in and outs and "clamp" not in op.attrs:
             for o in outs:
                 groups.union(data_in[0], o)
+                derived.add(o)
         elif op.kind == "Concat" and outs:
             for n in data_in:
                 groups.union(outs[0], n)
+            derived.add(outs[0])
     span: dict[str, tuple[float, float]] = {}
     fixed: dict[str, tuple[float, int]] = {}
     for n in names:
         root = groups.find(n)
+        if n in derived:
+            span.setdefault(root, (0.0, 0.0))
+            continue
         lo, hi = _clamped_range(producers.get(n), ranges[n])
         if root in span:
             lo, hi = min(lo, span[root][0]), max(hi, span[root][1])
         span[root] = (lo, hi)
+    for n in names:
+        root = groups.find(n)
         op = producers.get(n)
         if fixed_nonlinear and op is not None and op.kind in FIXED_OUTPUT:
             fixed.setdefault(root, FIXED_OUTPUT[op.kind])

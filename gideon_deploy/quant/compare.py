@@ -1,0 +1,86 @@
+"""Our int8 against onnxruntime's quantize_static on the same data and preprocessing.
+
+The reference is ``onnxruntime.quantization.quantize_static`` with QDQ format,
+per-channel int8 weights, int8 activations and the MinMax calibrator, fed the
+very tensors our calibration saw. Both are scored by the output SQNR against
+the float model (onnxruntime) over the same evaluation inputs:
+ours with the int8 interpreter (dequantized), theirs by onnxruntime running
+its QDQ model.
+"""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .report import sqnr_db
+
+
+def ort_quantize_static(model_path: str | Path, feeds: Sequence[Mapping[str, np.ndarray]],
+                        per_channel: bool = True):
+    """onnxruntime's QDQ int8 model of ``model_path`` calibrated (MinMax) on ``feeds``."""
+    import onnx
+    from onnxruntime.quantization import (CalibrationDataReader, CalibrationMethod, QuantFormat, QuantType,
+                                          quantize_static)
+
+    class Reader(CalibrationDataReader):
+        def __init__(self):
+            self.items = iter(list(feeds))
+
+        def get_next(self):
+            return next(self.items, None)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ort.qdq.onnx"
+        quantize_static(str(model_path), str(out), Reader(), quant_format=QuantFormat.QDQ,
+                        per_channel=per_channel, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8,
+                        calibrate_method=CalibrationMethod.MinMax)
+        return onnx.load(str(out))
+
+
+def _session(model):
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.log_severity_level = 3
+    data = model if isinstance(model, (bytes, str)) else model.SerializeToString()
+    return ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"])
+
+
+def ort_output_sqnr(float_model: str | Path, qdq_model, feeds: Sequence[Mapping[str, np.ndarray]]) -> dict[str, float]:
+    """Output SQNR (dB) of an onnxruntime QDQ model against the float model, summed over feeds."""
+    ref_s, q_s = _session(str(float_model)), _session(qdq_model)
+    names = [o.name for o in ref_s.get_outputs()]
+    sig = dict.fromkeys(names, 0.0)
+    noise = dict.fromkeys(names, 0.0)
+    for feed in feeds:
+        ref = ref_s.run(names, dict(feed))
+        got = q_s.run(names, dict(feed))
+        for n, r, g in zip(names, ref, got):
+            r64 = r.astype(np.float64)
+            sig[n] += float(np.sum(r64 ** 2))
+            noise[n] += float(np.sum((g.astype(np.float64) - r64) ** 2))
+    return {n: sqnr_db(sig[n], noise[n]) for n in names}
+
+
+def our_output_sqnr(folded, qgraph, params, feeds: Sequence[Mapping[str, np.ndarray]]) -> dict[str, float]:
+    """Output SQNR (dB) of the int8 interpreter against the folded float graph, summed over feeds."""
+    from ..frontend import run_float
+    from ..interp.int8 import dequantize_array, quantize_array, run_int8
+
+    names = list(qgraph.outputs)
+    sig = dict.fromkeys(names, 0.0)
+    noise = dict.fromkeys(names, 0.0)
+    for feed in feeds:
+        ref = run_float(folded, feed, names)
+        qfeed = {n: quantize_array(feed[n], qgraph.tensor(n).quant) for n in qgraph.inputs}
+        got = run_int8(qgraph, params, qfeed)
+        for n in names:
+            r64 = np.asarray(ref[n], dtype=np.float64)
+            d = dequantize_array(got[n], qgraph.tensor(n).quant).astype(np.float64)
+            sig[n] += float(np.sum(r64 ** 2))
+            noise[n] += float(np.sum((d - r64) ** 2))
+    return {n: sqnr_db(sig[n], noise[n]) for n in names}

@@ -1,0 +1,122 @@
+"""Qparam choice on hand-worked cases and hand-built graphs."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gideon_deploy.errors import BadInputError
+from gideon_deploy.frontend import load_proto
+from gideon_deploy.intparams import derive_params
+from gideon_deploy.ir import Graph, Op, Tensor
+from gideon_deploy.quant.prefold import fold_for_int8
+from gideon_deploy.quant.quantize import (activation_qparams, quantize_bias, quantize_graph, quantize_weight)
+
+from .helpers import small_model
+
+
+def test_activation_qparams_hand_cases():
+    s, z = activation_qparams(0.0, 2.55)
+    assert s == np.float32(0.01) and z == -128            # ReLU-like: zero at the bottom
+    s, z = activation_qparams(-1.0, 1.0)
+    assert s == np.float32(2 / 255) and z == 0            # round(-128 + 127.5) = round(-0.5) = 0 (half even)
+    s, z = activation_qparams(-2.55, 0.0)
+    assert s == np.float32(0.01) and z == 127
+    s, z = activation_qparams(0.5, 2.0)                   # widened to contain 0
+    assert math.isclose(float(s), 2.0 / 255, rel_tol=1e-6) and z == -128
+    s, z = activation_qparams(0.0, 0.0)                   # degenerate: a usable grid
+    assert s == np.float32(1 / 255)
+
+
+def test_zero_is_exact_on_every_grid():
+    for lo, hi in [(-0.3, 7.1), (-5.0, 0.01), (-1e-3, 1e-3), (-100.0, 3.0)]:
+        s, z = activation_qparams(lo, hi)
+        assert -128 <= int(z) <= 127
+        # the real value 0 maps to the integer zp exactly, and the grid covers [lo, hi] within a step
+        assert float(s) * (-128 - int(z)) <= lo + float(s) and float(s) * (127 - int(z)) >= hi - float(s)
+
+
+def test_weight_per_channel_hand_case():
+    w = np.array([[[[1.27, -0.635]]], [[[0.0, 0.0]]], [[[-2.54, 0.01]]]], dtype=np.float32)  # 3 out channels
+    q, quant = quantize_weight(w, axis=0)
+    np.testing.assert_allclose(quant.scale, [0.01, 0.01, 0.02], rtol=1e-6)  # dead channel: smallest live scale
+    assert q.dtype == np.int8 and q.reshape(3, 2).tolist() == [[127, -64], [0, 0], [-127, 0]]
+    assert quant.axis == 0 and not np.any(quant.zero_point)
+
+
+def test_bias_scale_is_input_times_weight_scale():
+    q, quant = quantize_bias(np.array([0.5, -0.25]), np.float32(0.1), np.array([0.01, 0.02], np.float32))
+    assert q.dtype == np.int32 and q.tolist() == [500, -125]
+    np.testing.assert_array_equal(quant.scale, np.float32(0.1) * np.array([0.01, 0.02], np.float32))
+
+
+def _ranges(graph: Graph, default=(-1.0, 1.0)) -> dict:
+    return {t.name: default for t in graph.activations()}
+
+
+def test_small_model_contract():
+    g = fold_for_int8(load_proto(small_model()))
+    ranges = _ranges(g)
+    ranges["r1"] = (-0.5, 3.0)    # ReLU output: the range starts at the clamp
+    ranges["ar"] = (0.0, 6.0)
+    ranges["bo"] = (-2.0, 1.0)
+    q = quantize_graph(g, ranges)
+    assert [op.kind for op in q.ops] == [op.kind for op in g.ops]
+    for t in q.activations():
+        assert t.dtype == "int8" and t.quant.dtype == "int8" and np.shape(t.quant.scale) == ()
+    r1 = q.tensor("r1").quant
+    assert int(r1.zero_point) == -128 and math.isclose(float(r1.scale), 3.0 / 255, rel_tol=1e-6)
+    # pass-through: MaxPool output has its input's grid
+    assert float(q.tensor("p1").quant.scale) == float(r1.scale)
+    # concat: both inputs and the output share the union range [-2, 6]
+    cat = q.tensor("cat").quant
+    for name in ("ar", "bo"):
+        assert float(q.tensor(name).quant.scale) == float(cat.scale)
+        assert int(q.tensor(name).quant.zero_point) == int(cat.zero_point)
+    assert math.isclose(float(cat.scale), 8.0 / 255, rel_tol=1e-6)
+    w = q.tensor("head_w")
+    assert w.dtype == "int8" and w.quant.axis == 0 and w.quant.scale.shape == (9,)
+    assert np.abs(w.data).max() == 127
+    b = q.tensor("head_b")
+    assert b.dtype == "int32"
+    np.testing.assert_array_equal(b.quant.scale, cat.scale * w.quant.scale)
+    derive_params(q)  # the integer parameters exist for every op
+
+
+def test_fixed_nonlinear_grids():
+    g = fold_for_int8(load_proto(small_model()))
+    q = quantize_graph(g, _ranges(g), fixed_nonlinear=True)
+    assert float(q.tensor("score").quant.scale) == np.float32(1 / 256) and int(q.tensor("score").quant.zero_point) == -128
+    assert float(q.tensor("desc").quant.scale) == np.float32(1 / 128) and int(q.tensor("desc").quant.zero_point) == 0
+    q2 = quantize_graph(g, {**_ranges(g), "score": (0.0, 0.5)})
+    assert math.isclose(float(q2.tensor("score").quant.scale), 0.5 / 255, rel_tol=1e-6)
+
+
+def test_missing_range_is_an_error():
+    g = fold_for_int8(load_proto(small_model()))
+    ranges = _ranges(g)
+    del ranges["cat"]
+    with pytest.raises(BadInputError, match="cat"):
+        quantize_graph(g, ranges)
+
+
+def _gemm_graph(trans_b: int) -> Graph:
+    w = np.arange(12, dtype=np.float32).reshape((3, 4) if trans_b else (4, 3)) - 5
+    tensors = {"x": Tensor("x", (1, 4)), "w": Tensor("w", w.shape, data=w),
+               "b": Tensor("b", (3,), data=np.array([1.0, 2.0, 3.0], np.float32)), "y": Tensor("y", (1, 3))}
+    op = Op("Gemm", "fc", ("x", "w", "b"), ("y",), {"alpha": 2.0, "beta": 0.5, "transA": 0, "transB": trans_b})
+    return Graph(tensors, (op,), ("x",), ("y",)).verify()
+
+
+@pytest.mark.parametrize("trans_b,axis", [(1, 0), (0, 1)])
+def test_gemm_weight_axis_and_alpha_beta_folded(trans_b, axis):
+    g = _gemm_graph(trans_b)
+    q = quantize_graph(g, {"x": (-1.0, 1.0), "y": (-50.0, 50.0)})
+    w = q.tensor("w")
+    assert w.quant.axis == axis and w.quant.scale.shape == (3,)
+    assert q.ops[0].attrs["alpha"] == 1.0 and q.ops[0].attrs["beta"] == 1.0
+    real = (w.data.astype(np.float64) * (w.quant.scale.reshape((3, 1)) if axis == 0 else w.quant.scale))
+    np.testing.assert_allclose(real, 2.0 * g.tensor("w").data, atol=float(w.quant.scale.max()))
+    bias = q.tensor("b")
+    np.testing.assert_allclose(bias.data * bias.quant.scale, [0.5, 1.0, 1.5], atol=float(bias.quant.scale.max()) / 2)
