@@ -50,3 +50,40 @@ def test_batchnorm_between_convs_folds_exactly_or_stays_affine(p):
     must_stay = p["after_relu"] and p["pad"] and p["shift"]
     assert "BatchNormalization" not in kinds(g)
     assert ("Affine" in kinds(g)) == bool(must_stay), (p, kinds(g))
+
+
+@st.composite
+def chains(draw):
+    steps = draw(st.lists(st.tuples(st.sampled_from(["Mul", "Add", "Sub", "Div"]), st.booleans(), st.booleans()),
+                          min_size=1, max_size=4))
+    return dict(steps=steps, before=draw(st.booleans()), pad=draw(st.sampled_from([0, 1])),
+                seed=draw(st.integers(0, 2**16)))
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(chains())
+def test_affine_chains_fold_or_collapse_to_one_affine(p):
+    """(kind, constant first, per-channel or scalar) steps, placed before or after a conv."""
+    rng = np.random.default_rng(p["seed"])
+    inits = {"w": rng.normal(0, 0.5, (4, 4, 3, 3)).astype(np.float32)}
+    nodes, cur = [], "x"
+    if not p["before"]:
+        nodes.append(helper.make_node("Conv", ["x", "w"], ["c"], name="conv", pads=[p["pad"]] * 4))
+        cur = "c"
+    for i, (kind, const_first, per_channel) in enumerate(p["steps"]):
+        if kind == "Div":
+            const_first = False  # c / x is not affine
+        shape = (1, 4, 1, 1) if per_channel else ()
+        inits[f"k{i}"] = rng.uniform(0.5, 2.0, shape).astype(np.float32) * rng.choice([-1, 1], shape).astype(np.float32)
+        args = [f"k{i}", cur] if const_first else [cur, f"k{i}"]
+        nodes.append(helper.make_node(kind, args, [f"a{i}"], name=f"op{i}"))
+        cur = f"a{i}"
+    if p["before"]:
+        nodes.append(helper.make_node("Conv", [cur, "w"], ["y"], name="conv", pads=[p["pad"]] * 4))
+    else:
+        nodes.append(helper.make_node("Identity", [cur], ["y"], name="out"))
+    g = check_equivalent(make_model(nodes, {"x": (1, 4, 6, 7)}, ["y"], inits), [fold_affine], tol=1e-5)
+    left = [k for k in kinds(g) if k != "Identity"]
+    assert left in (["Conv"], ["Affine", "Conv"]), left
+    if not p["before"] or not p["pad"]:
+        assert left == ["Conv"], "after a conv, or before an unpadded one, the chain folds"
