@@ -4,7 +4,8 @@ Text: per pool used/size and overhead against the lower bound, the order
 against the model's own, tiled segments, weights per pool, then one line per
 tensor (pool, offset, size, lifetime). SVG: one column per step; the live
 buffers of each step stacked at their real offsets, one colour per buffer,
-one panel per pool that holds activations, the pool size drawn as a red line.
+one panel per pool that holds activations, the pool size drawn as a red line,
+the activation peak dashed, the weights placed in the pool as a grey band above.
 """
 from __future__ import annotations
 
@@ -87,6 +88,19 @@ def plan_to_svg(plan: Plan, target: Target, width: int = 900, panel_height: int 
             out.append(f'<rect x="{x:.1f}" y="{y:.1f}" width="{w:.1f}" height="{max(p.size * sy, 0.5):.1f}" '
                        f'fill="{_colour(b)}" stroke="white" stroke-width="0.3"><title>{escape(b)}: '
                        f'{p.size:,} B at {p.offset:,}, steps {life.start}-{life.end}</title></rect>')
+        wbytes = plan.pools[pool.name].weights_bytes
+        if wbytes:
+            wy = base - (used + wbytes) * sy
+            out.append(f'<rect x="{left}" y="{max(wy, y0):.1f}" width="{n * col:.1f}" '
+                       f'height="{min(wbytes * sy, base - used * sy - y0):.1f}" fill="#ddd" stroke="#bbb">'
+                       f'<title>weights {wbytes:,} B</title></rect>')
+            out.append(f'<text x="{left + 4}" y="{max(wy, y0) + 12:.1f}" fill="#555">weights '
+                       f'{format_size(wbytes)}</text>')
+        if used:
+            py = base - used * sy
+            out.append(f'<line x1="{left}" y1="{py:.1f}" x2="{left + n * col:.1f}" y2="{py:.1f}" '
+                       'stroke="black" stroke-dasharray="4 3"/>')
+            out.append(f'<text x="{left - 4}" y="{py + 4:.1f}" text-anchor="end">{format_size(used)}</text>')
         if not pool.spill or pool.size <= scale_max:
             ly = base - pool.size * sy
             out.append(f'<line x1="{left}" y1="{ly:.1f}" x2="{left + n * col:.1f}" y2="{ly:.1f}" '
