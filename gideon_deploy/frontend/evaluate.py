@@ -4,7 +4,7 @@ Only cheap data-movement and arithmetic kinds are folded (the shape subgraphs th
 PyTorch and Paddle exports build, and small weight transforms). Layer ops (Conv,
 Gemm, ...) and QuantizeLinear/DequantizeLinear are never folded: the QDQ pattern
 must survive for the quantization stage. A fold whose result would exceed
-MAX_FOLD_ELEMENTS stays an op.
+MAX_FOLD_ELEMENTS, or MAX_GROWN_ELEMENTS while being larger than its inputs, stays an op.
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import numpy as np
 from ..ir import Op
 
 MAX_FOLD_ELEMENTS = 1 << 22
+MAX_GROWN_ELEMENTS = 1 << 16
 
 
 def _div(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -114,4 +115,9 @@ def _out_shape(op: Op, x: np.ndarray, a) -> tuple[int, ...]:
 
 
 def foldable(op: Op, args: Sequence[np.ndarray | None], out_sizes: Sequence[int]) -> bool:
-    return all(v is not None for v in args) and sum(out_sizes) <= MAX_FOLD_ELEMENTS
+    """All inputs constant, and the result neither huge nor a large broadcast of small inputs
+    (a folded Expand of a scalar to a feature map would become megabytes of "weights")."""
+    if not all(v is not None for v in args):
+        return False
+    out, given = sum(out_sizes), sum(v.size for v in args)
+    return out <= MAX_FOLD_ELEMENTS and (out <= MAX_GROWN_ELEMENTS or out <= given)

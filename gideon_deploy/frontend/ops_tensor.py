@@ -24,6 +24,7 @@ import numpy as np
 from onnx import helper
 
 from .context import NodeCtx, Unsupported, broadcast_shapes, dtype_name
+from .evaluate import MAX_GROWN_ELEMENTS
 
 
 def reshape(ctx: NodeCtx) -> None:
@@ -220,9 +221,14 @@ def constant_of_shape(ctx: NodeCtx) -> None:
     dims = [int(v) for v in ctx.require_const(0, "the shape").reshape(-1)]
     value = ctx.attr("value")
     value = np.zeros(1, np.float32) if value is None else np.asarray(value).reshape(-1)
-    if any(d < 0 for d in dims) or math.prod(dims) > (1 << 24):
-        raise Unsupported(f"ConstantOfShape {dims} is negative or too large")
-    ctx.emit_const(np.full(dims, value[0], dtype=value.dtype))
+    if any(d < 0 for d in dims):
+        raise Unsupported(f"ConstantOfShape {dims} has a negative dimension")
+    if math.prod(dims) <= MAX_GROWN_ELEMENTS:
+        ctx.emit_const(np.full(dims, value[0], dtype=value.dtype))
+        return
+    scalar = ctx.temp("value")  # a large fill stays an Expand of one value, not a huge constant
+    ctx.emit_const(value[:1].reshape(()), output=scalar)
+    ctx.emit("Expand", [scalar], dict(shape=tuple(dims)), [tuple(dims)], [dtype_name(value.dtype)])
 
 
 def range_(ctx: NodeCtx) -> None:

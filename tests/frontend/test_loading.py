@@ -152,3 +152,15 @@ def test_paddle_style_resize_sizes_subgraph_folds():
     graph = check_round_trip(make_model(nodes, [("x", [1, 3, 5, 7])], [("y", None)], inits, opset=13))
     assert [op.kind for op in graph.ops] == ["Resize", "Reshape"]
     assert graph.ops[0].attrs["sizes"] == (1, 3, 10, 14) and graph.ops[1].attrs["shape"] == (1, 420)
+
+
+def test_large_broadcasts_stay_ops():
+    """torch.zeros_like-style fills of a feature map are not folded into megabyte constants."""
+    nodes = [N("Shape", ["x"], ["s"]),
+             N("ConstantOfShape", ["s"], ["fill"], value=numpy_helper.from_array(np.array([0.5], np.float32), "v")),
+             N("Add", ["x", "fill"], ["a"]),
+             N("Expand", ["one", "s"], ["ones"]), N("Mul", ["a", "ones"], ["y"])]
+    model = make_model(nodes, [("x", [1, 8, 96, 128])], [("y", None)], {"one": np.ones(1, np.float32)})
+    graph = check_round_trip(model)
+    assert [op.kind for op in graph.ops] == ["Expand", "Add", "Expand", "Mul"]
+    assert max(t.size for t in graph.tensors.values() if t.is_const) == 1
