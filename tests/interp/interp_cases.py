@@ -212,6 +212,28 @@ def c_rn2(b):
     return _resize(b, "nearest", "half_pixel", out_hw=(8, 9))
 
 
+@case("resize_nearest_tf_half_pixel_for_nn")
+def c_rn3(b):
+    return _resize(b, "nearest", "tf_half_pixel_for_nn", out_hw=(7, 11))
+
+
+@case("resize_nearest_align_corners_ceil")
+def c_rn4(b):
+    return _resize(b, "nearest", "align_corners", out_hw=(9, 8), nearest="ceil")
+
+
+@case("resize_nearest_round_prefer_ceil_down")
+def c_rn5(b):
+    return _resize(b, "nearest", "half_pixel", (1, 2, 8, 9), (3, 4), nearest="round_prefer_ceil")
+
+
+@case("resize_linear_fractional_scales")
+def c_rl5(b):
+    x = b.input("x", (1, 2, 4, 6))
+    scales = b.const("scales", np.array([1.0, 1.0, 1.5, 0.75], np.float32))
+    return b.op("Resize", [x, "", scales], dict(mode="linear", coordinate_transformation_mode="half_pixel"))
+
+
 @case("depth_to_space_dcr")
 def c_d2s(b):
     return b.op("DepthToSpace", [b.input("x", (1, 8, 3, 4))], dict(blocksize=2, mode="DCR"))
