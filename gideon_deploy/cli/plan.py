@@ -18,6 +18,8 @@ from .options import input_shape_option, parse_input_shapes
 
 target_option = click.option("--target", "target_name", default="stm32n6", show_default=True,
                              help="Target name (targets/NAME/target.toml) or path to a target .toml.")
+calib_option = click.option("--calib", "calib", type=click.Path(exists=True), default=None,
+                            help="Calibration images for a float model (default: ../shared/images/calib).")
 tile_option = click.option("--tile", type=click.Choice(TILE_MODES), default="auto", show_default=True,
                            help="auto: tile only where the untiled plan does not fit on chip; on: always; off: never.")
 
@@ -26,9 +28,9 @@ def _write_json(path: str, data: dict) -> None:
     Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
-def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...]):
+def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...], calib: str | None):
     target = load_target(target_name)
-    qgraph, how = load_quantized(model, parse_input_shapes(input_shapes))
+    qgraph, how = load_quantized(model, parse_input_shapes(input_shapes), calibration=calib)
     return target, qgraph, how, plan_graph(qgraph, target, tile=tile)
 
 
@@ -39,10 +41,11 @@ def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...]
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the plan as JSON.")
 @click.option("--svg", "svg_path", type=click.Path(dir_okay=False), help="Write the memory-over-time picture.")
 @click.option("--tensors/--no-tensors", default=True, show_default=True, help="List every tensor's placement.")
+@calib_option
 @input_shape_option
-def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, input_shapes) -> None:
+def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, calib, input_shapes) -> None:
     """Plan MODEL's memory on the target: order, tiling, pools, offsets (float ONNX is quantized first)."""
-    target, qgraph, how, plan = _plan(model, target_name, tile, input_shapes)
+    target, qgraph, how, plan = _plan(model, target_name, tile, input_shapes, calib)
     click.echo(f"model {model} ({how}, {len(qgraph.ops)} ops)")
     click.echo(format_report(plan, target, tensors=tensors), nl=False)
     if json_path:
@@ -62,16 +65,17 @@ def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, input_shape
 @click.option("--max-latency-ms", type=float, metavar="MS", help="Limit on the estimated latency (latency model).")
 @click.option("--profile", default=None, help="Clock profile for the latency (default: the target's).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the verdict as JSON (for CI).")
+@calib_option
 @input_shape_option
 def check_cmd(model, target_name, tile, max_activations, max_weights, max_latency_ms, profile, json_path,
-              input_shapes) -> None:
+              calib, input_shapes) -> None:
     """Exit 0 when MODEL meets every given limit, else exit 5 with one line per violated limit."""
     limits = {}
     if max_activations is not None:
         limits["activations"] = parse_size(max_activations, "--max-activations")
     if max_weights is not None:
         limits["weights"] = parse_size(max_weights, "--max-weights")
-    target, qgraph, _, plan = _plan(model, target_name, tile, input_shapes)
+    target, qgraph, _, plan = _plan(model, target_name, tile, input_shapes, calib)
     latency = None
     if max_latency_ms is not None:
         latency = _latency_ms(qgraph, plan, target, profile)

@@ -2,24 +2,22 @@
 
 - QDQ ONNX (QuantizeLinear/DequantizeLinear nodes, like the ST model zoo's):
   ``quant.import_qdq`` gives the int8 graph as the file quantized it.
-- float ONNX: ``passes.fold_model`` then ``quant.quantize_model`` with the
-  documented default calibration (``quant.default_calibration_source()``: the
-  real photos of ../shared/images/calib, see docs/quantization.md). Before that
-  API lands, the same steps through ``quant.calibrate`` + ``quant.quantize_graph``
-  with min/max ranges over ../shared/images/calib.
+- float ONNX: ``quant.prefold.fold_for_int8`` (``passes.fold_model`` keeping
+  consumer-side BatchNorms as Affine, as ``gideon-deploy quantize`` does) then
+  ``quant.quantize_model`` with the documented default calibration
+  (``quant.default_calibration_source()``: the real photos of
+  ../shared/images/calib, min/max observer; ``samples`` of them, 8 by default,
+  see docs/quantization.md).
 
 The planner needs only shapes and dtypes; the integer params (``derive_params``)
 are derived lazily, for the tiled executor.
 """
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Mapping
 
-from ..errors import BadInputError
 from ..ir import Graph
-from ..paths import shared_dir
 
 
 def is_qdq(graph: Graph) -> bool:
@@ -32,32 +30,13 @@ def load_quantized(path: str | Path, input_shapes: Mapping[str, tuple[int, ...]]
     from ..frontend import load_model
 
     graph = load_model(str(path), input_shapes=input_shapes or None)
-    quant = importlib.import_module("gideon_deploy.quant")
+    from .. import quant
+    from ..quant.prefold import fold_for_int8
+
     if is_qdq(graph):
-        import_qdq = getattr(quant, "import_qdq", None)
-        if import_qdq is None:
-            from ..quant.qdq import import_qdq
-        return import_qdq(graph), "qdq"
-    from ..passes import fold_model
-
-    folded = fold_model(graph)
-    if hasattr(quant, "quantize_model"):
-        source = calibration or quant.default_calibration_source()
-        qgraph, *_ = quant.quantize_model(folded, source, samples=samples)
-        return qgraph, "quantized"
-    from ..quant.calibrate import calibrate
-    from ..quant.quantize import quantize_graph
-
-    source = calibration or shared_dir() / "images" / "calib"
-    if not Path(source).exists():
-        raise BadInputError(f"calibration data {source} does not exist: pass --calibration DIR")
-    cal = calibrate(folded, source, samples=samples, quiet=True)
-    return quantize_graph(folded, _ranges(cal)), "quantized"
-
-
-def _ranges(cal: Any) -> Mapping[str, tuple[float, float]]:
-    for attr in ("ranges", "range_map"):
-        if hasattr(cal, attr):
-            value = getattr(cal, attr)
-            return value() if callable(value) else value
-    raise BadInputError("calibration result has no ranges (quant API changed?)")
+        return quant.import_qdq(graph), "qdq"
+    folded = fold_for_int8(graph)
+    # quantize_model's steps without its report (the planner needs only the int8 graph)
+    source = calibration or quant.default_calibration_source()
+    cal = quant.calibrate(folded, source, samples=samples, quiet=True)
+    return quant.quantize_graph(folded, cal.ranges), "quantized"
