@@ -40,7 +40,11 @@ def test_conv_shapes_match_ort(cfg):
     weight = np.random.default_rng(0).standard_normal((cout, cin // groups, *k)).astype(np.float32)
     model = make_model([N("Conv", ["x", "w"], ["y"], **attrs)], [("x", [1, cin, h, w])], [("y", None)],
                        {"w": weight})
-    graph = check_round_trip(model)
+    try:
+        graph = check_round_trip(model)
+    except UnsupportedModelError as exc:  # a dilated kernel wider than the padded input
+        assert "larger than the padded input" in exc.message
+        return
     assert "auto_pad" not in graph.ops[0].attrs and len(graph.ops[0].attrs["pads"]) == 4
 
 
@@ -60,7 +64,7 @@ def test_pool_shapes_match_ort(kind, k, s, ceil_mode, auto_pad, pads, size, incl
     try:
         check_round_trip(model)
     except UnsupportedModelError as exc:  # only the documented limits may refuse
-        assert "smaller than the kernel" in exc.message or "count_include_pad=1" in exc.message
+        assert any(m in exc.message for m in ("smaller than the kernel", "count_include_pad=1", "padded input"))
 
 
 @SETTINGS
