@@ -75,14 +75,16 @@ def bias_values(g: Graph, op: Op, name: str | None, channels: int, acc_scale: np
     return bias.astype(np.int32)
 
 
-def check_accumulator(op: Op, weights: np.ndarray, bias: np.ndarray, channels_first: bool) -> None:
+def check_accumulator(op: Op, weights: np.ndarray, bias: np.ndarray, groups: int = 1,
+                      transpose: bool = False) -> None:
     """Prove the worst-case int32 accumulator: sum |w| * 255 + |bias| per output channel."""
     w = np.abs(weights.astype(np.int64))
-    per_out = w.reshape(w.shape[0], -1).sum(axis=1) if channels_first else w.sum(axis=0).reshape(-1)
-    if per_out.size == bias.size:
-        worst = per_out * 255 + np.abs(bias.astype(np.int64))
-    else:  # conv_transpose: weights (C_in, C_out/g, ...); bound by the largest column
-        worst = np.full(bias.shape, int(w.sum()) * 255) + np.abs(bias.astype(np.int64))
+    if transpose:  # (C_in, C_out/g, kH, kW): output channel gi * C_out/g + j sums group gi's inputs
+        c_in, cog = w.shape[:2]
+        per_out = w.reshape(groups, c_in // groups, cog, -1).sum(axis=(1, 3)).reshape(-1)
+    else:
+        per_out = w.reshape(w.shape[0], -1).sum(axis=1)
+    worst = per_out * 255 + np.abs(bias.astype(np.int64))
     if int(worst.max(initial=0)) > INT32_MAX:
         raise UnsupportedModelError(f"op {op.name!r}: worst-case accumulator {int(worst.max())} "
                                     "does not fit int32 (weights too large for this kernel)")
@@ -117,10 +119,13 @@ def derive_conv(g: Graph, op: Op) -> ConvParams:
     groups = int(op.attrs.get("group", 1))
     transpose = op.kind == "ConvTranspose"
     c_out = w.shape[1] * groups if transpose else w.shape[0]
-    scales = weight_scales(g, op, op.inputs[1], c_out, 1 if transpose else 0)
+    if transpose:  # axis 1 holds C_out / groups scales; output channel o uses scale o % (C_out / groups)
+        scales = np.tile(weight_scales(g, op, op.inputs[1], w.shape[1], 1), groups)
+    else:
+        scales = weight_scales(g, op, op.inputs[1], c_out, 0)
     bias = bias_values(g, op, op.inputs[2] if len(op.inputs) > 2 else None, c_out, scale_of(qi) * scales)
     weights = np.asarray(w.data, dtype=np.int8)
-    check_accumulator(op, weights, bias, channels_first=not transpose)
+    check_accumulator(op, weights, bias, groups, transpose)
     m, s = per_channel_multipliers(scale_of(qi) * scales / scale_of(qo))
     lo, hi = activation_bounds(op, qo)
     c_in = x.shape[1]
@@ -155,7 +160,7 @@ def derive_gemm(g: Graph, op: Op) -> ConvParams:
     n = weights.shape[0]
     scales = weight_scales(g, op, op.inputs[1], n, 0 if trans_b else 1)
     bias = bias_values(g, op, op.inputs[2] if len(op.inputs) > 2 else None, n, scale_of(qi) * scales)
-    check_accumulator(op, weights, bias, channels_first=True)
+    check_accumulator(op, weights, bias)
     m, s = per_channel_multipliers(scale_of(qi) * scales / scale_of(qo))
     lo, hi = activation_bounds(op, qo)
     return ConvParams(kind="fully_connected", input_offset=-zp_of(qi), output_offset=zp_of(qo),

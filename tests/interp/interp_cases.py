@@ -70,6 +70,40 @@ def c_convt(b):
                      output_padding=(1, 1)))
 
 
+@case("conv_transpose_grouped_dilated")
+def c_convt2(b):
+    x = b.input("x", (1, 4, 4, 5))
+    w = b.weight("w", (4, 3, 2, 3))
+    return b.op("ConvTranspose", [x, w],
+                dict(kernel_shape=(2, 3), strides=(1, 2), pads=(0, 1, 1, 0), dilations=(2, 1), group=2,
+                     output_padding=(0, 1)))
+
+
+@case("gemm_transb0_uint8", dtype="uint8")
+def c_gemm0(b):
+    x = b.input("x", (3, 10), 0, 2)
+    return b.op("Gemm", [x, b.weight("w", (10, 4)), b.weight("bias", (4,), 0.2)],
+                dict(transB=0, alpha=1.0, beta=1.0, transA=0))
+
+
+@case("add_uint8_sigmoid", dtype="uint8")
+def c_add_u8(b):
+    s = b.op("Add", [b.input("x", (1, 3, 4, 4)), b.input("y", (1, 3, 4, 4), -2, 3)])
+    return b.op("Sigmoid", [s])
+
+
+@case("pad_negative_crop")
+def c_pad_neg(b):
+    x = b.input("x", (1, 2, 5, 5))
+    return b.op("Pad", [x, b.const("pads", np.array([0, 0, -1, 2, 0, 0, 1, -2], np.int64))], dict(mode="constant"))
+
+
+@case("pad_edge_value")
+def c_pad_edge(b):
+    x = b.input("x", (1, 2, 4, 4))
+    return b.op("Pad", [x, b.const("pads", np.array([0, 0, 2, 1, 0, 0, 1, 2], np.int64))], dict(mode="edge"))
+
+
 @case("gemm")
 def c_gemm(b):
     x = b.input("x", (2, 16))
