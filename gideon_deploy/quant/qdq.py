@@ -26,6 +26,8 @@ keeping every scale and zero point exactly:
   float producer's output), or, when the value leaves the graph through a
   DequantizeLinear, of the graph output's name; ``DequantizeLinear`` of an
   activation is an alias for its input;
+- the ReduceL2/Clip/Div pattern of L2 normalisation becomes ``L2Norm`` first
+  (passes.fuse_l2norm, on the float ops between the DQ and the Q);
 - Relu / Clip between an op and its QuantizeLinear become the op's ``clamp``;
   MatMul + Add(int32 bias) becomes Gemm (transB=0);
 - DequantizeLinear -> QuantizeLinear with the same real grid (e.g. ST's uint8
@@ -258,34 +260,60 @@ class _Importer:
                     break
 
     def _import_op(self, op: Op) -> None:
-        g = self.g
         inputs = tuple(self.consts[n].name if n in self.consts else self.name(n) if n else n
                        for n in op.inputs)
-        if op.kind in ("Relu", "Clip") and self.ops and self._fusable(op, inputs[0]):
-            prev = self.ops.pop()
-            clamp = (0.0, math.inf) if op.kind == "Relu" else (float(op.attrs.get("min", -math.inf)),
-                                                                float(op.attrs.get("max", math.inf)))
-            out = self.name(op.outputs[0])
-            self.alias[op.outputs[0]] = out
-            self.ops.append(prev.replace(outputs=(out,), attrs={**prev.attrs, "clamp": clamp, "act": op.kind}))
+        if op.kind in ("Relu", "Clip") and self._fuse_activation(op, inputs[0]):
             return
         if op.kind == "Add" and self.ops and self._gemm_bias(op, inputs):
             return
         outs = []
         for o in op.outputs:
-            name = self.name(o)
+            dq = [c for c in self.consumers.get(o, []) if c.kind == "DequantizeLinear"]
+            leaving = [c.outputs[0] for c in dq if c.outputs[0] in self.g.outputs]
+            name = leaving[0] if leaving else self.name(o)  # an integer value leaving the graph
             self.alias[o] = name
             outs.append(name)
-        if outs and outs[0] not in self.quant and op.kind in PASS_THROUGH | {"Squeeze"}:
-            if inputs and inputs[0] in self.quant:
-                for o in outs:
-                    self.quant[o] = self.quant[inputs[0]]
+            if dq and name not in self.quant:  # the op computes on quantized values (Squeeze, Concat...)
+                self.quant[name] = _const_quant(self.g, dq[0])
+            elif name not in self.quant and op.kind in PASS_THROUGH | {"Squeeze"} and inputs and inputs[0] in self.quant:
+                self.quant[name] = self.quant[inputs[0]]
         self.ops.append(Op(op.kind, op.name, inputs, tuple(outs), dict(op.attrs)))
 
-    def _fusable(self, op: Op, x: str) -> bool:
-        prev = self.ops[-1]
-        return (x in prev.outputs and x not in self.quant and "clamp" not in prev.attrs
-                and prev.kind not in ("Identity",) and len(self.consumers.get(op.inputs[0], [])) == 1)
+    def _fuse_activation(self, op: Op, x: str) -> bool:
+        """Relu / Clip right after the op producing its float input becomes that op's clamp."""
+        index = next((i for i in range(len(self.ops) - 1, -1, -1) if x in self.ops[i].outputs), None)
+        if index is None:
+            return False
+        prev = self.ops[index]
+        if (x in self.quant or "clamp" in prev.attrs or prev.kind == "Identity" or len(prev.outputs) != 1
+                or len(self.consumers.get(op.inputs[0], [])) != 1 or op.inputs[0] in self.g.outputs):
+            return False
+        clamp = (0.0, math.inf) if op.kind == "Relu" else (float(op.attrs.get("min", -math.inf)),
+                                                            float(op.attrs.get("max", math.inf)))
+        out = self.name(op.outputs[0])
+        self.alias[op.outputs[0]] = out
+        self.ops[index] = prev.replace(outputs=(out,), attrs={**prev.attrs, "clamp": clamp, "act": op.kind})
+        return True
+
+    def _propagate_back(self) -> None:
+        """A float value read only by Concat / pass-through ops takes their (quantized) output's grid."""
+        readers: dict[str, list[Op]] = {}
+        for op in self.ops:
+            for n in op.inputs:
+                readers.setdefault(n, []).append(op)
+        changed = True
+        while changed:
+            changed = False
+            for op in self.ops:
+                for o in op.outputs:
+                    users = readers.get(o, [])
+                    if o in self.quant or not users or o in self.consts:
+                        continue
+                    grids = [self.quant.get(u.outputs[0]) for u in users
+                             if u.kind == "Concat" or (u.kind in PASS_THROUGH and u.inputs[0] == o)]
+                    if len(grids) == len(users) and grids[0] is not None:
+                        self.quant[o] = grids[0]
+                        changed = True
 
     def _gemm_bias(self, op: Op, inputs: tuple[str, ...]) -> bool:
         prev = self.ops[-1]
@@ -303,6 +331,7 @@ class _Importer:
 
     def _build(self) -> Graph:
         g = self.g
+        self._propagate_back()
         tensors: dict[str, Tensor] = {}
         onnx_of: dict[str, str] = {}
         for onnx_name in g.tensors:
@@ -338,4 +367,6 @@ def import_qdq(graph: Graph) -> Graph:
     if not any(op.kind in ("QuantizeLinear", "DequantizeLinear") for op in graph.ops):
         raise UnsupportedModelError(f"model {graph.name!r} has no QuantizeLinear/DequantizeLinear: "
                                     "it is a float model; quantize it with `gideon-deploy quantize`")
-    return _Importer(graph).run()
+    from ..passes.fuse_l2norm import fuse_l2norm
+
+    return _Importer(fuse_l2norm(graph)).run()
