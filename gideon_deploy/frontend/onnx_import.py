@@ -50,12 +50,14 @@ def read_model(path: str | Path) -> onnx.ModelProto:
     return model
 
 
-def load_model(path: str | Path, input_shapes: Mapping[str, tuple] | None = None):
+def load_model(path: str | Path, input_shapes: Mapping[str, tuple] | None = None) -> Graph:
+    """The float IR of an ONNX file; ``input_shapes`` fixes dynamic input dims by input name."""
     return load_proto(read_model(path), input_shapes, source=str(path))
 
 
 def load_proto(model: onnx.ModelProto, input_shapes: Mapping[str, tuple] | None = None,
                source: str = "<model>") -> Graph:
+    """The float IR of a ModelProto; ``source`` names it in error messages and metadata."""
     opset = _default_opset(model, source)
     g = model.graph
     tensors: dict[str, Tensor] = {}
