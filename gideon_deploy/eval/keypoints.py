@@ -284,3 +284,10 @@ def sample_descriptors(desc: np.ndarray, kps: Keypoints, image_shape: tuple[int,
         raise BadInputError(f"descriptor map {desc.shape[1:]} is not image {image_shape} "
                             "divided by an integer cell size")
     return normalize_rows(sample_coarse(desc, kps, cell))
+
+
+def postprocess(smap: ScoreMap, desc: np.ndarray, min_level: int, top_k: int | None = None,
+                radius: int = NMS_RADIUS, border: int = BORDER) -> tuple[Keypoints, np.ndarray]:
+    """The whole post-processing the C mirrors: keypoints in ranking order and their descriptors."""
+    kps = detect_keypoints(smap, min_level, radius, border, top_k)
+    return kps, sample_descriptors(desc, kps, smap.levels.shape)

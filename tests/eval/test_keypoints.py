@@ -153,3 +153,16 @@ def test_dense_sampling_and_zero_vectors():
     np.testing.assert_allclose(out, [[0.6, 0, 0.8], [0, 0, 0]])
     with pytest.raises(BadInputError, match="cell size"):
         kp.sample_descriptors(np.zeros((3, 3, 3)), kps, (10, 10))
+
+
+def test_postprocess_on_an_int8_superpoint_like_output():
+    rng = np.random.default_rng(2)
+    q = rng.integers(-128, 128, size=(48, 64)).astype(np.int8)
+    desc_q = rng.integers(-128, 128, size=(16, 6, 8)).astype(np.int8)
+    smap = kp.quantized_scores(q, 1 / 255, -128)
+    level = kp.threshold_level(0.3, smap)
+    kps, desc = kp.postprocess(smap, desc_q.astype(np.int32) - 3, level, top_k=20)
+    assert len(kps) == 20 and desc.shape == (20, 16) and desc.dtype == np.float32
+    assert np.all(np.diff(kps.levels) <= 0) and kps.levels.min() >= level
+    full, _ = kp.postprocess(smap, desc_q.astype(np.int32) - 3, level)
+    assert full.take(slice(0, 20)).xs.tolist() == kps.xs.tolist()
