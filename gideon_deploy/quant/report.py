@@ -83,8 +83,10 @@ class _Accumulator:
         self.signal[name] = self.signal.get(name, 0.0) + float(np.sum(ref * ref))
         self.noise[name] = self.noise.get(name, 0.0) + float(np.sum(err * err))
 
-    def sqnr(self, name: str) -> float:
-        return sqnr_db(self.signal[name], self.noise[name])
+    def sqnr(self, name: str) -> float | None:
+        if name not in self.signal:
+            return None  # no sample evaluated
+        return round(sqnr_db(self.signal[name], self.noise[name]), 3)
 
 
 def descriptor_outputs(qgraph: Graph) -> dict[str, int]:
@@ -141,13 +143,14 @@ def build_report(folded: Graph, qgraph: Graph, params: Mapping[str, Any], inputs
     for n in names:
         q = qgraph.tensor(n).quant
         op = producers.get(n)
-        entry = {"sqnr_db": round(acc.sqnr(n), 3), "grid": [round(v, 6) for v in grid_range(q)],
+        entry = {"sqnr_db": acc.sqnr(n), "grid": [round(v, 6) for v in grid_range(q)],
                  "scale": float(np.asarray(q.scale).reshape(())), "zero_point": int(np.asarray(q.zero_point).reshape(())),
                  "op": op.name if op else None, "kind": op.kind if op else None}
         if observed and n in observed:
             entry["observed"] = [round(float(v), 6) for v in observed[n]]
         tensors[n] = entry
-    low = sorted({tensors[n]["op"] for n in names if tensors[n]["sqnr_db"] < sqnr_threshold_db and tensors[n]["op"]})
+    low = sorted({tensors[n]["op"] for n in names if tensors[n]["sqnr_db"] is not None
+                  and tensors[n]["sqnr_db"] < sqnr_threshold_db and tensors[n]["op"]})
     report: dict[str, Any] = dict(meta or {})
     report.update({
         "samples_evaluated": len(inputs),
@@ -190,14 +193,14 @@ def format_report(report: Mapping[str, Any], max_rows: int = 40) -> str:
         lines.append(f"preprocessing: {report['preprocess']}")
     lines.append(f"{'output':<40} {'SQNR dB':>8}  grid")
     for n, e in report["outputs"].items():
-        lines.append(f"{n[-40:]:<40} {e['sqnr_db']:>8.2f}  [{e['grid'][0]:.4g}, {e['grid'][1]:.4g}]")
+        lines.append(f"{n[-40:]:<40} {_db(e['sqnr_db'])}  [{e['grid'][0]:.4g}, {e['grid'][1]:.4g}]")
     lines.append("")
     lines.append(f"{'tensor':<48} {'op':<14} {'SQNR dB':>8}  {'observed':>22}  grid")
     rows = list(report["tensors"].items())
     for n, e in rows[:max_rows]:
         obs = e.get("observed")
         obs_text = f"[{obs[0]:.4g}, {obs[1]:.4g}]" if obs else ""
-        lines.append(f"{n[-48:]:<48} {str(e['kind'])[:14]:<14} {e['sqnr_db']:>8.2f}  {obs_text:>22}  "
+        lines.append(f"{n[-48:]:<48} {str(e['kind'])[:14]:<14} {_db(e['sqnr_db'])}  {obs_text:>22}  "
                      f"[{e['grid'][0]:.4g}, {e['grid'][1]:.4g}]")
     if len(rows) > max_rows:
         lines.append(f"... {len(rows) - max_rows} more tensors in the JSON report")
@@ -209,6 +212,8 @@ def format_report(report: Mapping[str, Any], max_rows: int = 40) -> str:
                      f"max {max(spreads):.3g}; over {report['spread_threshold']:g}: "
                      + (", ".join(f"{k} ({v['spread']:.3g})" for k, v in flagged.items()) or "none"))
     for n, d in report.get("descriptors", {}).items():
+        if d["float_std"] is None:
+            continue
         lines.append(f"descriptor {n}: D={d['D']}  std float {d['float_std']:.4f}  int8 {d['int8_std']:.4f}  "
                      f"1/sqrt(D) {d['expected_std']:.4f}")
     low = report.get("low_sqnr_ops", [])
@@ -218,3 +223,7 @@ def format_report(report: Mapping[str, Any], max_rows: int = 40) -> str:
         lines.append(f"onnxruntime on the QDQ export: {100 * agree['identical_fraction']:.2f}% of "
                      f"{agree['elements']} output values identical, max difference {agree['max_lsb']} LSB")
     return "\n".join(lines) + "\n"
+
+
+def _db(value: float | None) -> str:
+    return f"{value:>8.2f}" if value is not None else f"{'-':>8}"
