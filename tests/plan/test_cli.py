@@ -70,3 +70,25 @@ def test_check_bad_size_is_bad_input():
 def test_unknown_target_is_bad_input():
     result = run("plan", MODEL, "--target", "nosuchboard")
     assert result.exit_code == EXIT_BAD_INPUT and "unknown target 'nosuchboard'" in result.output
+
+
+class _Estimate:
+    def __init__(self, ms):
+        self.latency_ms = ms
+
+
+def test_check_latency_calls_the_cost_model(monkeypatch):
+    import gideon_deploy.cost as cost
+
+    seen = {}
+
+    def fake_estimate(qgraph, plan, target, profile="dk-overdrive"):
+        seen.update(plan=plan, target=target.name, profile=profile)
+        return _Estimate(20.0)
+
+    monkeypatch.setattr(cost, "estimate", fake_estimate)
+    result = run("check", MODEL, "--max-latency-ms", "10", "--profile", "nominal")
+    assert result.exit_code == EXIT_BUDGET
+    assert "over budget: latency 20.000 ms > limit 10.000 ms" in result.output
+    assert seen["target"] == "stm32n6" and seen["profile"] == "nominal" and seen["plan"].order
+    assert run("check", MODEL, "--max-latency-ms", "25").exit_code == 0

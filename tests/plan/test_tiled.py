@@ -7,8 +7,11 @@ overwritten raises), so equality also checks the line-buffer sizes.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from conftest import MODELS, SHARED
 from graphs import prune_to
 
@@ -16,7 +19,8 @@ from gideon_deploy.interp.int8 import run_int8
 from gideon_deploy.intparams import derive_params
 from gideon_deploy.plan.execute import run_planned
 from gideon_deploy.plan.load import load_quantized
-from gideon_deploy.plan.planner import plan_graph
+from gideon_deploy.plan.planner import _steps_with_segments, plan_graph
+from gideon_deploy.plan.tiling import find_regions, plan_segment
 from gideon_deploy.target import load_target
 
 ST = SHARED / "benchmarks" / "stm32n6" / "models"
@@ -48,21 +52,11 @@ def assert_tiled_equals_untiled(g, target, modes=("on", "auto")):
     return plan
 
 
-def test_hand_built_chain_with_pad_pool_and_residual(target):
-    from graphs import Builder
+def with_random_quant(g, seed=1):
+    """Give a shapes-only graph random int8 weights, int32 biases and per-tensor activation qparams."""
     from gideon_deploy.ir import QuantInfo
 
-    b = Builder()
-    x = b.input("x", (1, 2, 11, 7))
-    c1 = b.conv(x, 4, "c1")
-    c2 = b.conv(c1, 4, "c2", k=3, stride=2)
-    pad = b.op("Pad", (c2,), "pad", (1, 4, 7, 5), mode="constant", pads=(0, 0, 1, 0, 0, 0, 0, 1), value=0.0)
-    c3 = b.conv(pad, 4, "c3", k=3, pad=0)
-    c4 = b.conv(pad, 4, "c4", k=3, pad=0)           # two branches off the Pad, joined by a residual Add
-    y = b.add(c3, c4, "y")
-    g = b.graph([y])
-    rng = np.random.default_rng(1)
-    q = lambda: QuantInfo(np.array(0.05, dtype=np.float32), np.array(rng.integers(-5, 5), dtype=np.int8))  # noqa: E731
+    rng = np.random.default_rng(seed)
     tensors = {}
     for name, t in g.tensors.items():
         if t.is_const and t.dtype == "int8":
@@ -74,8 +68,55 @@ def test_hand_built_chain_with_pad_pool_and_residual(target):
                                       quant=QuantInfo(np.full(t.shape[0], 0.0005, np.float32),
                                                       np.zeros(t.shape[0], np.int32), axis=0, dtype="int32"))
         else:
-            tensors[name] = t.replace(quant=q())
-    g = g.replace(tensors=tensors)
+            zp = np.array(rng.integers(-5, 5), dtype=np.int8)
+            tensors[name] = t.replace(quant=QuantInfo(np.array(0.05, dtype=np.float32), zp))
+    return g.replace(tensors=tensors)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([1, 2, 3, 5]), st.integers(1, 2), st.integers(0, 2),
+                          st.booleans()), min_size=1, max_size=4),
+       st.integers(5, 17), st.integers(1, 6))
+def test_random_conv_pool_chains_tiled_bit_exact(layers, height, bands):
+    from graphs import Builder
+
+    target = load_target("stm32n6")
+    b = Builder()
+    x = b.input("x", (1, 2, height, 9))
+    for i, (k, stride, pad, pool) in enumerate(layers):
+        pad = min(pad, k - 1)
+        if min(b.tensors[x].shape[2:]) + 2 * pad < k + stride:
+            break
+        x = b.conv(x, 3, f"c{i}", k=k, stride=stride, pad=pad)
+        if pool and min(b.tensors[x].shape[2:]) >= 4:
+            x = b.pool(x, f"p{i}")
+    g = with_random_quant(b.graph([x]))
+    regions = find_regions(g)
+    if not regions:
+        return
+    params = derive_params(g)
+    inputs = random_input(g)
+    ref = run_int8(g, params, inputs)
+    plan = plan_graph(g, target, tile="on")
+    segments = tuple(plan_segment(g, ops, bands, f"segment{k}") for k, ops in enumerate(regions))
+    plan = dataclasses.replace(plan, segments=segments, steps=_steps_with_segments(g, segments))
+    out = run_planned(g, params, plan, inputs)
+    assert np.array_equal(out[x], ref[x])
+    assert all(s.extra_macs == 0 for s in segments)
+
+
+def test_hand_built_chain_with_pad_pool_and_residual(target):
+    from graphs import Builder
+
+    b = Builder()
+    x = b.input("x", (1, 2, 11, 7))
+    c1 = b.conv(x, 4, "c1")
+    c2 = b.conv(c1, 4, "c2", k=3, stride=2)
+    pad = b.op("Pad", (c2,), "pad", (1, 4, 7, 5), mode="constant", pads=(0, 0, 1, 0, 0, 0, 0, 1), value=0.0)
+    c3 = b.conv(pad, 4, "c3", k=3, pad=0)
+    c4 = b.conv(pad, 4, "c4", k=3, pad=0)           # two branches off the Pad, joined by a residual Add
+    y = b.add(c3, c4, "y")
+    g = with_random_quant(b.graph([y]))
     plan = assert_tiled_equals_untiled(g, target, modes=("on",))
     assert plan.segments and plan.segments[0].extra_macs == 0
 
