@@ -23,7 +23,7 @@ import math
 from .ir import Graph, Op
 
 _MOVES = {"Reshape", "Flatten", "Transpose", "Squeeze", "Unsqueeze", "Slice", "Gather", "Pad", "Concat",
-          "Expand", "Tile", "Identity", "Cast", "DepthToSpace", "SpaceToDepth", "QuantizeLinear",
+          "Expand", "Tile", "Split", "Identity", "Cast", "DepthToSpace", "SpaceToDepth", "QuantizeLinear",
           "DequantizeLinear", "Dropout"}
 
 

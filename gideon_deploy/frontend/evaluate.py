@@ -88,6 +88,9 @@ def evaluate(op: Op, args: Sequence[np.ndarray]) -> list[np.ndarray] | None:
         out = np.take(x, args[1], axis=a["axis"])
     elif kind == "Slice":
         out = _slice(x, a)
+    elif kind == "Split":
+        bounds = np.cumsum(a["split"])[:-1]
+        return [np.array(part, order="C") for part in np.split(x, bounds, axis=a["axis"])]
     elif kind == "Expand":
         out = np.broadcast_to(x, a["shape"])
     elif kind == "Tile":

@@ -89,6 +89,8 @@ def _emit(b: _Builder, op: Op, outputs: list[str]) -> None:
     elif k == "Pad":
         b.node(k, [x[0], i64("pads", a["pads"]), _scalar_like(b, op, "value", a.get("value", 0.0))],
                outputs, op.name, mode=a.get("mode", "constant"))
+    elif k == "Split":
+        b.node(k, [x[0], i64("split", a["split"])], outputs, op.name, axis=int(a["axis"]))
     elif k == "Expand":
         b.node(k, [x[0], i64("shape", a["shape"])], outputs, op.name)
     elif k == "Tile":

@@ -10,6 +10,7 @@ its data input:
   dims as ONNX specifies; an end of -1 with a negative step means "past the front").
 - Pad: mode, pads (2 x rank, ONNX order), value (float).
 - Expand: shape (the output shape). Tile: repeats. Concat: axis (non-negative).
+- Split: axis (non-negative), split (the size of every output along axis).
 - Gather: axis (non-negative); the indices stay a constant input.
 - Cast: to (an IR dtype name such as "float32").
 - Identity and Dropout (inference) both become Identity.
@@ -178,6 +179,24 @@ def concat(ctx: NodeCtx) -> None:
     ctx.emit("Concat", ctx.inputs, dict(axis=axis), [tuple(out)])
 
 
+def split(ctx: NodeCtx) -> None:
+    x = ctx.shape(0)
+    axis = ctx.axis(int(ctx.attr("axis", 0)), len(x))
+    n = len(ctx.outputs)
+    if ctx.opset >= 13:
+        sizes = [int(v) for v in ctx.require_const(1, "split").reshape(-1)] if ctx.has(1) else None
+    else:
+        sizes = ctx.ints("split")
+    if sizes is None:
+        parts = int(ctx.attr("num_outputs", n))
+        chunk = -(-x[axis] // parts)  # opset 18: the last chunk may be smaller
+        sizes = [min(chunk, x[axis] - i * chunk) for i in range(parts)]
+    if len(sizes) != n or sum(sizes) != x[axis] or any(v <= 0 for v in sizes):
+        raise Unsupported(f"split sizes {sizes} do not divide axis {axis} of {x} into {n} outputs")
+    shapes = [x[:axis] + (v,) + x[axis + 1:] for v in sizes]
+    ctx.emit("Split", ctx.inputs[:1], dict(axis=axis, split=tuple(sizes)), shapes, [ctx.dtype(0)] * n)
+
+
 def expand(ctx: NodeCtx) -> None:
     target = tuple(int(v) for v in ctx.require_const(1, "the shape").reshape(-1))
     out = broadcast_shapes(ctx.shape(0), target)
@@ -244,6 +263,6 @@ def range_(ctx: NodeCtx) -> None:
 HANDLERS = {
     "Reshape": reshape, "Flatten": flatten, "Transpose": transpose, "Squeeze": squeeze,
     "Unsqueeze": unsqueeze, "Slice": slice_, "Gather": gather, "Pad": pad, "Concat": concat,
-    "Expand": expand, "Tile": tile, "Cast": cast, "Identity": identity, "Dropout": identity,
+    "Split": split, "Expand": expand, "Tile": tile, "Cast": cast, "Identity": identity, "Dropout": identity,
     "Shape": shape, "Size": size, "ConstantOfShape": constant_of_shape, "Range": range_,
 }

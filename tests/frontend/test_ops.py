@@ -104,6 +104,8 @@ CASES = {
     "identity": ([N("Identity", ["x"], ["y"])], X4, {}, 17),
     "dropout": ([N("Dropout", ["x"], ["y"])], X4, {}, 17),
     "expand": ([N("Expand", ["x", "s"], ["y"])], [("x", [1, 1, 9, 11])], {"s": i64(2, 4, 1, 1)}, 17),
+    "split_13": ([N("Split", ["x", "s"], ["a", "b"], axis=1), N("Mul", ["a", "b"], ["y"])], X4,
+                 {"s": i64(2, 2)}, 13),
     "tile": ([N("Tile", ["x", "r"], ["y"])], X4, {"r": i64(1, 2, 1, 3)}, 17),
     "cast": ([N("Cast", ["x"], ["c"], to=TensorProto.INT32), N("Cast", ["c"], ["y"], to=TensorProto.FLOAT)],
              X4, {}, 17),
@@ -207,3 +209,13 @@ def test_empty_node_names_made_unique():
     graph, _ = _only_op("sqrt")
     names = [op.name for op in graph.ops]
     assert names == ["Abs_0", "Sqrt_1"]
+
+
+@pytest.mark.parametrize("node,opset,sizes", [
+    (N("Split", ["x"], ["y", "y2", "y3"], axis=-1, split=[3, 3, 5]), 11, (3, 3, 5)),
+    (N("Split", ["x"], ["y", "y2", "y3"], axis=3, num_outputs=3), 18, (4, 4, 3)),
+    (N("Split", ["x"], ["y", "y2"], axis=1), 17, (2, 2))])
+def test_split_all_outputs(node, opset, sizes):
+    outputs = [(o, None) for o in node.output]
+    graph = check_round_trip(make_model([node], X4, outputs, opset=opset))
+    assert graph.ops[0].attrs == {"axis": 3 if len(sizes) == 3 else 1, "split": sizes}
