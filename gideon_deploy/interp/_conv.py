@@ -15,7 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import BadInputError
-from ..fixedpoint import check_int32, requantize
+from ..fixedpoint import check_int32
+from ._fastfix import requantize  # == fixedpoint.requantize, fewer passes
 from ..intparams import ConvParams
 
 IM2COL_LIMIT = 48 * 2 ** 20  # bytes of float64 patches before switching to per-offset GEMMs

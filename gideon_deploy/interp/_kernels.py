@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import BadInputError
-from ..fixedpoint import check_int32, requantize
+from ..fixedpoint import check_int32
+from ._fastfix import requantize  # == fixedpoint.requantize, fewer passes
 from ..intparams import (AddParams, ConcatParams, GlobalPoolParams, L2NormParams, LutParams, MinMaxParams, MoveParams,
                          MulParams, PoolParams, ReduceParams, RequantParams, ResizeParams, SoftmaxParams, qrange)
 from ._conv import output_size
