@@ -1,0 +1,47 @@
+"""The fitted coefficients and the error table are regenerated from the published data."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gideon_deploy import pipeline
+from gideon_deploy.cost import clocks_of
+from gideon_deploy.cost.coeffs import load_coefficients
+from gideon_deploy.cost.fit import _arrays, nelder_mead, predict, predict_fast
+from gideon_deploy.target import load_target
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return pipeline.benchmark_rows()
+
+
+@pytest.mark.slow
+def test_fit_and_table_regenerate_byte_for_byte(rows):
+    target = load_target("stm32n6")
+    report, toml_text, table = pipeline.fit_latency(target)
+    assert (REPO / "targets/stm32n6/cost_fit.toml").read_text() == toml_text
+    assert pipeline.latency_doc_path().read_text() == pipeline.latency_doc(table)
+    summary = report.summary()
+    # The published figures must stay honest: every MAPE is reported and finite.
+    assert all(np.isfinite(v) for v in summary.values())
+
+
+def test_vectorised_objective_matches_the_model(rows):
+    target = load_target("stm32n6")
+    coeffs = load_coefficients(target)
+    clocks = clocks_of(target, "dk-overdrive")
+    slow = predict(rows, coeffs, clocks)
+    fast = predict_fast(_arrays(rows, coeffs, clocks), coeffs, clocks)
+    np.testing.assert_allclose(fast, slow, rtol=1e-9)
+    assert len(rows) == 23 and all(r.features for r in rows)
+
+
+def test_nelder_mead_finds_a_known_minimum():
+    x, v = nelder_mead(lambda z: float(np.sum((z - np.array([1.0, -2.0, 0.5])) ** 2)), np.zeros(3))
+    np.testing.assert_allclose(x, [1.0, -2.0, 0.5], atol=1e-4)
+    assert v < 1e-8
