@@ -14,6 +14,7 @@ MODULES = [
     "run",
     "quantize",
     "codegen",
+    "estimate",
 ]
 
 
