@@ -15,6 +15,7 @@ MODULES = [
     "quantize",
     "codegen",
     "estimate",
+    "report",
 ]
 
 
