@@ -85,7 +85,7 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
              for i, op in enumerate(qgraph.ops)}
     sites, layers = call_sites(qgraph, plan, calls, slots, cost or {})
     arrays = [a for name in plan.order for c in calls[name] for a in c.arrays]
-    structs = [s for name in plan.order for c in calls[name] for s in c.structs]
+    structs = used_structs([s for name in plan.order for c in calls[name] for s in c.structs], sites)
     tables = [t for name in plan.order for c in calls[name] for t in c.pointer_tables]
     pools_of = array_pools(qgraph, plan, calls, target)
     ctx = context(qgraph, plan, target, slots, arenas, sites, arrays, structs, tables, layers, pools_of)
@@ -190,6 +190,18 @@ def call_sites(g: Graph, plan: Any, calls: Mapping[str, list[Call]], slots: Mapp
                           "count": g.tensor(t).size})
         sites.append({"comment": c_string(comment), "lines": lines, "dumps": dumps})
     return sites, layers
+
+
+def used_structs(structs: list[Struct], sites: list[dict]) -> list[Struct]:
+    """The structs some call site references, directly or through another used struct."""
+    words = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", " ".join(l for s in sites for l in s["lines"])))
+    keep = []
+    for st in reversed(structs):  # a struct is listed after the structs it points to
+        if st.name in words:
+            keep.append(st)
+            values = [v for element in (st.fields if st.count else [st.fields]) for _, v in element]
+            words.update(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", " ".join(values)))
+    return keep[::-1]
 
 
 def time_text(cost: Mapping[str, float], ops) -> str:

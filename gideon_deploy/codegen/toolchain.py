@@ -16,7 +16,7 @@ from ..errors import BadInputError, InternalError
 WARN_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off"]
 SANITIZE_FLAGS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all",
                   "-fno-omit-frame-pointer"]
-HOST_FLAGS = WARN_FLAGS + ["-O1", "-g1"] + SANITIZE_FLAGS  # -g1: full -g makes ASan builds of big call sequences slow
+HOST_FLAGS = WARN_FLAGS + ["-O2", "-g1"] + SANITIZE_FLAGS  # -g1: full -g makes ASan builds of big call sequences slow
 ARM_CPU_FLAGS = ["-mcpu=cortex-m55", "-mthumb", "-mfloat-abi=hard"]
 ARM_FLAGS = WARN_FLAGS + ARM_CPU_FLAGS + ["-O2", "-g", "-ffunction-sections", "-fdata-sections"]
 SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0",

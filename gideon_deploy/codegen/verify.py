@@ -114,7 +114,9 @@ def ort_distance(build: Path, qgraph: Graph, samples: list[list[np.ndarray]], re
     path = build / "model.qdq.onnx"
     if not path.is_file():
         return {}
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    options = ort.SessionOptions()
+    options.log_severity_level = 3
+    sess = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     feeds_names = [i.name for i in sess.get_inputs()]
     out_names = [o.name for o in sess.get_outputs()]
     worst: dict[str, float] = {}
@@ -159,9 +161,11 @@ def verify_build(build: str | Path, on: str = "host", inputs: str | Path | None 
             exe = B.build_host(build, work_root / "host_runner", layers=layers)
         else:
             exe = B.build_qemu(build, work_root / "qemu_runner.elf", layers=layers)
-            report.sizes = B.size_report(exe)
             arenas = json.loads((build / "gd_build.json").read_text())["arenas"]
             report.arena_problems = B.check_arenas(exe, arenas, GUARD_BYTES)
+            n6 = B.build_stm32n6(build, work_root / "stm32n6_model.elf")
+            report.sizes = B.size_report(n6)
+            report.arena_problems += B.check_arenas(n6, arenas, 0)
         report.seconds[f"{platform}_build"] = round(time.perf_counter() - t0, 3)
         B.write_inputs(work, samples, layers)
         t0 = time.perf_counter()
@@ -193,8 +197,8 @@ def summarize(report: Report) -> Sequence[str]:
         lines.append("  keypoints + descriptors (C post-processing) bit-exact with eval/keypoints.py: "
                      + ", ".join(f"{k} {v} points" for k, v in report.keypoints.items()))
     if report.sizes:
-        lines.append("  arm size: " + ", ".join(f"{k} {v}" for k, v in report.sizes.items())
-                     + "; arenas equal the plan")
+        lines.append("  STM32N6 stub (arm-none-eabi-size): " + ", ".join(f"{k} {v}" for k, v in report.sizes.items())
+                     + " bytes; arena symbols equal the plan in the QEMU and STM32N6 ELFs")
     if report.ort:
         lines.append("  onnxruntime QDQ distance (output LSB, information): "
                      + ", ".join(f"{k} {v}" for k, v in sorted(report.ort.items())))
