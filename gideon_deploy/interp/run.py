@@ -11,7 +11,9 @@
 
 Inputs: ``.npy`` (float, quantized here; or already int8/uint8 on the input's
 grid), ``.npz`` (the array named like the model input, or its only array), or an
-image (png/jpg/ppm/pgm/bmp) preprocessed as calibration does (quant.data).
+image (png/jpg/ppm/pgm/bmp) preprocessed as calibration does (quant.data): to
+[0, 1] floats for a float or int8-input model, raw 0..255 pixels for a model
+whose quantized input is uint8 (as ST's model-zoo networks expect).
 """
 from __future__ import annotations
 
@@ -27,6 +29,12 @@ from .int8 import dequantize_array, quantize_array, run_int8
 
 def is_qdq(graph: Graph) -> bool:
     return any(op.kind in ("QuantizeLinear", "DequantizeLinear") for op in graph.ops)
+
+
+def is_image(path: str | Path) -> bool:
+    from ..quant.data import IMAGE_SUFFIXES
+
+    return Path(path).suffix.lower() in IMAGE_SUFFIXES
 
 
 def read_input(path: str | Path, name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -88,6 +96,9 @@ def run_model(model: str | Path, input_path: str | Path, float_mode: bool = Fals
 
     qgraph = import_qdq(graph)
     qin = qgraph.tensor(qgraph.inputs[0]).quant
+    if qin.dtype == "uint8" and is_image(input_path):
+        # a uint8-input model (e.g. ST's model zoo) takes raw pixels; its own scale/zp normalise them
+        x = np.clip(np.rint(x.astype(np.float64) * 255.0), 0, 255).astype(np.uint8)
     if float_mode:
         from .float import run_float as run_reference
 
