@@ -15,6 +15,16 @@ follow a Conv/ConvTranspose/Gemm (its only reader) becomes a per-channel map
 the passes do not touch (kind ``_KeptAffine``), and after it becomes the IR's
 ``Affine(x, s, t)``. BatchNorms right after a conv still fold into it (exact,
 and free for int8: the per-output-channel weight scales absorb s).
+
+After folding, ``split_channel_slices`` splits a convolution whose output is
+only read by channel slices (Slice on axis 1 with step 1, or Gather of one
+channel on axis 1) into one convolution per slice, with the matching rows of
+W and b (a Gather's channel axis is then dropped by a Reshape). Exact in
+float; for int8 each head gets its own activation grid instead of sharing
+the widest one. ALIKE's last conv writes 64 descriptor channels in
+[-2.2, 2.1] and one score logit in [-20, 9.6]; split, the descriptor SQNR
+rises from 19.3 dB to 27.4 dB (alike-t, min-max on 8 calibration photos,
+SQNR over 3 of them; onnxruntime quantize_static: 19.2 dB).
 """
 from __future__ import annotations
 
@@ -56,10 +66,67 @@ def keep_consumer_batchnorms(graph: Graph) -> Graph:
     return graph.replace(tensors=tensors, ops=ops)
 
 
+def _channel_slice(graph: Graph, op: Op) -> tuple[int, int, bool] | None:
+    """(start, end, drops_axis) when ``op`` reads a contiguous channel range of its input."""
+    c = graph.tensor(op.inputs[0]).shape[1]
+    if op.kind == "Slice" and list(op.attrs.get("axes", [])) == [1] and list(op.attrs.get("steps", [1])) == [1]:
+        start, end = int(op.attrs["starts"][0]), int(op.attrs["ends"][0])
+        start, end = (start + c if start < 0 else start), (end + c if end < 0 else min(end, c))
+        return (start, end, False) if 0 <= start < end <= c else None
+    if op.kind == "Gather" and int(op.attrs.get("axis", 0)) == 1 and len(op.inputs) == 2:
+        index = graph.const(op.inputs[1])
+        if index is not None and index.size == 1:
+            i = int(index.reshape(()))
+            i = i + c if i < 0 else i
+            return (i, i + 1, index.ndim == 0) if 0 <= i < c else None
+    return None
+
+
+def split_channel_slices(graph: Graph) -> Graph:
+    """One conv per channel slice of a conv read only by channel slices (see the module docstring)."""
+    consumers = graph.consumer_map()
+    tensors = dict(graph.tensors)
+    ops: list[Op] = []
+    replaced: dict[str, list[Op]] = {}
+    for op in graph.ops:
+        readers = consumers.get(op.outputs[0], []) if op.kind == "Conv" else []
+        cuts = [_channel_slice(graph, r) for r in readers]
+        w = graph.tensor(op.inputs[1]) if op.kind == "Conv" else None
+        if (not readers or any(c is None for c in cuts) or op.outputs[0] in graph.outputs or len(readers) < 2
+                or int(op.attrs.get("group", 1)) != 1 or w is None or w.data is None):
+            continue
+        b = graph.const(op.inputs[2]) if len(op.inputs) > 2 and op.inputs[2] else None
+        for reader, (start, end, drops) in zip(readers, cuts):
+            part = f"{op.name}[{start}:{end}]"
+            w_name = unique_name(tensors, f"{w.name}[{start}:{end}]")
+            tensors[w_name] = Tensor(w_name, (end - start,) + w.shape[1:], w.dtype, w.data[start:end].copy())
+            inputs = [op.inputs[0], w_name]
+            if b is not None:
+                b_name = unique_name(tensors, f"{op.inputs[2]}[{start}:{end}]")
+                tensors[b_name] = Tensor(b_name, (end - start,), "float32", b[start:end].copy())
+                inputs.append(b_name)
+            out = graph.tensor(reader.outputs[0])
+            if drops:
+                y = unique_name(tensors, f"{out.name}__channel")
+                tensors[y] = Tensor(y, out.shape[:1] + (1,) + out.shape[1:], out.dtype)
+                new = [Op("Conv", part, tuple(inputs), (y,), dict(op.attrs)),
+                       Op("Reshape", reader.name, (y,), (out.name,), {"allowzero": 0, "shape": list(out.shape)})]
+            else:
+                new = [Op("Conv", part, tuple(inputs), (out.name,), dict(op.attrs))]
+            replaced.setdefault(reader.name, []).extend(new)
+        replaced[op.name] = []
+    if not replaced:
+        return graph
+    for op in graph.ops:
+        ops.extend(replaced.get(op.name, [op]))
+    used = {n for op in ops for n in (*op.inputs, *op.outputs)} | set(graph.inputs) | set(graph.outputs)
+    return graph.replace(tensors={k: v for k, v in tensors.items() if k in used}, ops=ops).verify()
+
+
 def fold_for_int8(graph: Graph, skip: Iterable[str] = ()) -> Graph:
-    """``passes.fold_model`` with consumer-side BatchNorms kept as Affine (see the module docstring)."""
+    """``passes.fold_model`` with consumer-side BatchNorms kept as Affine, then ``split_channel_slices``."""
     from ..passes import fold_model
 
     folded = fold_model(keep_consumer_batchnorms(graph), skip=skip)
     ops = [op.replace(kind="Affine") if op.kind == KEPT else op for op in folded.ops]
-    return folded.replace(ops=ops).verify()
+    return split_channel_slices(folded.replace(ops=ops).verify())

@@ -88,7 +88,7 @@ def _qparam_inits(base: str, q: QuantInfo) -> list[TensorProto]:
 
 
 def _dq_node(src: str, base: str, out: str, q: QuantInfo) -> onnx.NodeProto:
-    kwargs = {"axis": int(q.axis)} if q.axis is not None and np.size(q.scale) > 1 else {}
+    kwargs = {"axis": int(q.axis)} if q.axis is not None and np.ndim(q.scale) == 1 else {}
     return helper.make_node("DequantizeLinear", [src, base + "__scale", base + "__zp"], [out],
                             name=base + "__DequantizeLinear", **kwargs)
 
@@ -164,7 +164,10 @@ def _const_quant(g: Graph, op: Op) -> QuantInfo:
         zp = np.asarray(g.tensor(op.inputs[2]).data)
     else:
         zp = np.zeros(scale.shape, dtype=np.uint8)
-    axis = int(op.attrs.get("axis", 1)) if scale.size > 1 else None
+    axis = int(op.attrs.get("axis", 1)) if scale.ndim == 1 else None  # a vector, even of one channel
+    rank = len(g.tensor(op.inputs[0]).shape)
+    if axis is not None and axis >= rank:  # a (1,) scale on a 1-D tensor with ONNX's default axis 1
+        axis = max(rank - 1, 0)
     return QuantInfo(scale, zp, axis, zp.dtype.name)
 
 

@@ -75,10 +75,10 @@ def test_small_model_contract():
         assert float(q.tensor(name).quant.scale) == float(cat.scale)
         assert int(q.tensor(name).quant.zero_point) == int(cat.zero_point)
     assert math.isclose(float(cat.scale), 8.0 / 255, rel_tol=1e-6)
-    w = q.tensor("head_w")
-    assert w.dtype == "int8" and w.quant.axis == 0 and w.quant.scale.shape == (9,)
+    w = q.tensor("head_w[0:8]")  # the head conv is split per channel slice (8 descriptor + 1 score)
+    assert w.dtype == "int8" and w.quant.axis == 0 and w.quant.scale.shape == (8,)
     assert np.abs(w.data).max() == 127
-    b = q.tensor("head_b")
+    b = q.tensor("head_b[0:8]")
     assert b.dtype == "int32"
     np.testing.assert_array_equal(b.quant.scale, cat.scale * w.quant.scale)
     derive_params(q)  # the integer parameters exist for every op
@@ -120,3 +120,19 @@ def test_gemm_weight_axis_and_alpha_beta_folded(trans_b, axis):
     np.testing.assert_allclose(real, 2.0 * g.tensor("w").data, atol=float(w.quant.scale.max()))
     bias = q.tensor("b")
     np.testing.assert_allclose(bias.data * bias.quant.scale, [0.5, 1.0, 1.5], atol=float(bias.quant.scale.max()) / 2)
+
+
+def test_split_channel_slices_is_exact_in_float():
+    from gideon_deploy.frontend import run_float
+    from gideon_deploy.passes import fold_model
+
+    from .helpers import small_model as model
+
+    g = fold_model(load_proto(model()))
+    split = fold_for_int8(load_proto(model()))
+    kinds = [op.kind for op in split.ops]
+    assert "Slice" not in kinds and kinds.count("Conv") == 5  # the head conv became two
+    x = {"image": np.random.default_rng(0).uniform(0, 1, (1, 1, 12, 16)).astype(np.float32)}
+    a, b = run_float(g, x), run_float(split, x)
+    for name in g.outputs:
+        np.testing.assert_allclose(a[name], b[name], rtol=1e-5, atol=1e-6)
