@@ -34,6 +34,43 @@ def find_views(graph: Graph) -> dict[str, str]:
     return root
 
 
+def find_inplace_concats(graph: Graph, root: Mapping[str, str], exclude: set[str] = frozenset()
+                         ) -> dict[str, tuple[str, int]]:
+    """Concat inputs that can be written straight into their slice of the output.
+
+    For a batch-1 channel Concat each input is a contiguous byte range of the
+    output (NCHW), so its producer can write there and the concat copies
+    nothing. Taken only for inputs produced by an op (not graph inputs or
+    outputs), used once by this concat, sharing no buffer with anything else,
+    of the output's dtype; ops in ``exclude`` (tiled segments) are left alone.
+    Returns input -> (concat output, byte offset).
+    """
+    shared = {}
+    for t, r in root.items():
+        shared[r] = shared.get(r, 0) + 1
+    producers = graph.producers()
+    out: dict[str, tuple[str, int]] = {}
+    taken: set[str] = set()
+    for op in graph.ops:
+        if op.kind != "Concat" or op.name in exclude or op.attrs.get("axis") not in (1, -3):
+            continue
+        y = graph.tensors[op.outputs[0]]
+        if len(y.shape) != 4 or y.shape[0] != 1 or y.name in out or shared.get(y.name, 0) > 1:
+            continue
+        offset = 0
+        for name in op.inputs:
+            t = graph.tensors[name]
+            p = producers.get(name)
+            ok = (p is not None and p.name not in exclude and p.kind not in VIEW_OPS and p.kind != "Concat"
+                  and name not in graph.outputs and name not in taken and root.get(name) == name
+                  and shared.get(name, 0) == 1 and t.dtype == y.dtype and op.inputs.count(name) == 1)
+            if ok:
+                out[name] = (y.name, offset)
+                taken.add(name)
+            offset += t.nbytes
+    return out
+
+
 def op_steps(graph: Graph) -> list[Step]:
     """One step per op, in the graph's own order, reading and writing activation tensors."""
     steps = []

@@ -61,7 +61,12 @@ class _Problem:
         self.size = {b: sizes[b] for b in buffers}
         self.readers = readers
         self.keep = keep
-        self.alloc = [[root[t] for t in dict.fromkeys(s.writes) if root[t] == t] for s in steps]
+        writers = {b: 0 for b in buffers}
+        for i, s in enumerate(steps):
+            for t in s.writes:
+                writers[root[t]] |= 1 << i
+        self.writers = writers
+        self.alloc = [list(dict.fromkeys(root[t] for t in s.writes)) for s in steps]
         self.touch = [list(dict.fromkeys(root[t] for t in (*s.reads, *s.writes))) for s in steps]
         self.scratch = [sum(sizes[b] for b in s.scratch) for s in steps]
         self.mem0 = sum(self.size[root[t]] for t in dict.fromkeys(graph_inputs)
@@ -72,7 +77,7 @@ class _Problem:
 
     def run(self, i: int, mask: int, mem: int) -> tuple[int, int, int]:
         """Execute step i from state (mask, mem): (step peak, new mask, new mem)."""
-        new = sum(self.size[b] for b in self.alloc[i])
+        new = sum(self.size[b] for b in self.alloc[i] if not self.writers[b] & mask)  # first writer allocates
         peak = mem + new + self.scratch[i]
         nmask = mask | (1 << i)
         nmem = mem + new

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import BadInputError
 from ..ir import Graph
 from ..target import Target, format_size
-from .liveness import compute_lifetimes, find_views, op_steps
+from .liveness import compute_lifetimes, find_inplace_concats, find_views, op_steps
 from .memory import align_up, assign_pools, check_no_overlap, lower_bound
 from .order import choose_order
 from .tiling import band_candidates, find_regions, plan_segment, segment_sizes
@@ -51,9 +51,16 @@ def weight_tensors(graph: Graph) -> dict[str, int]:
 class _Schedule:
     """Steps, buffer sizes and the chosen order for one tiling decision."""
 
-    def __init__(self, graph: Graph, segments: Sequence[Segment], align: int, beam: int | None):
-        self.graph, self.segments = graph, tuple(segments)
+    def __init__(self, graph: Graph, segments: Sequence[Segment], align: int, beam: int | None,
+                 inplace: bool = True):
+        self.graph, self.segments, self.inplace = graph, tuple(segments), inplace
         self.root = find_views(graph)
+        self.offsets: dict[str, int] = {}
+        if inplace:
+            tiled = {o for seg in segments for o in seg.ops}
+            for t, (y, off) in find_inplace_concats(graph, self.root, tiled).items():
+                if off % align == 0:
+                    self.root[t], self.offsets[t] = y, off
         steps = _steps_with_segments(graph, segments)
         self.sizes = {b: align_up(graph.tensors[b].nbytes, align) for b in set(self.root.values())}
         for seg in segments:
@@ -114,10 +121,13 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
     primary = pools[0]
     room = target.onchip_activation_bytes()
     policy = weights_policy or target.weights_policy
-    untiled = _Schedule(graph, (), primary.alignment, beam)
+    # Concat inputs written in place when that lowers the peak (it can raise it: the
+    # output's bytes are then reserved from the first input on)
+    untiled = min((_Schedule(graph, (), primary.alignment, beam, inplace) for inplace in (True, False)),
+                  key=lambda sch: (sch.peak, not sch.inplace))
     schedule = untiled
     if tile == "on":
-        schedule = _tile_everything(graph, primary.alignment, beam)
+        schedule = _tile_everything(graph, primary.alignment, beam, untiled.inplace)
     elif tile == "auto" and untiled.peak > primary.size:
         # once tiling is needed, aim to leave the weights room on chip too (when they can fit at all)
         wbytes = sum(weight_tensors(graph).values())
@@ -129,7 +139,7 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
     return _finish(graph, target, schedule, untiled, tile, room, policy)
 
 
-def _tile_everything(graph: Graph, align: int, beam: int | None) -> _Schedule:
+def _tile_everything(graph: Graph, align: int, beam: int | None, inplace: bool) -> _Schedule:
     segments = []
     for k, ops in enumerate(find_regions(graph)):
         best = None
@@ -138,7 +148,7 @@ def _tile_everything(graph: Graph, align: int, beam: int | None) -> _Schedule:
             if best is None or seg.line_buffer_bytes() < best.line_buffer_bytes():
                 best = seg
         segments.append(best)
-    return _Schedule(graph, segments, align, beam)
+    return _Schedule(graph, segments, align, beam, inplace)
 
 
 def _tile_until_fits(graph: Graph, untiled: _Schedule, capacity: int, align: int,
@@ -158,7 +168,7 @@ def _tile_until_fits(graph: Graph, untiled: _Schedule, capacity: int, align: int
             break
         bands[name] = options[0]
         segments = [plan_segment(graph, regions[r], n, r) for r, n in sorted(bands.items())]
-        current = _Schedule(graph, segments, align, beam)
+        current = _Schedule(graph, segments, align, beam, untiled.inplace)
         if current.peak < best.peak:
             best = current
     return best
@@ -199,7 +209,8 @@ def _finish(graph: Graph, target: Target, s: _Schedule, untiled: _Schedule, tile
         placements[b] = Placement(pool, offset, sizes[b])
     for t, r in s.root.items():
         if t != r and r in where:
-            placements[t] = Placement(where[r][0], where[r][1], graph.tensors[t].nbytes, alias_of=r)
+            placements[t] = Placement(where[r][0], where[r][1] + s.offsets.get(t, 0), graph.tensors[t].nbytes,
+                                      alias_of=r)
     lifetimes = dict(s.lifetimes)
     for t, r in s.root.items():
         if t != r and r in lifetimes:
@@ -228,7 +239,8 @@ def _finish(graph: Graph, target: Target, s: _Schedule, untiled: _Schedule, tile
                 weights_bytes=sum(p.size for p in weights.values()), spilled_bytes=spilled, tile_mode=tile,
                 warnings=tuple(warnings),
                 notes={"order_peak_bytes": s.peak, "onnx_order_peak_bytes": untiled.given_peak,
-                       "untiled_order_peak_bytes": untiled.peak, "weights_policy": weights_policy})
+                       "untiled_order_peak_bytes": untiled.peak, "weights_policy": weights_policy,
+                       "inplace_concat_inputs": sorted(s.offsets)})
 
 
 def _place_weights(graph: Graph, target: Target, high: dict[str, int],

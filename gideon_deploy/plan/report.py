@@ -43,7 +43,7 @@ def format_report(plan: Plan, target: Target, tensors: bool = True) -> str:
         lines.append(f"{'tensor':<48} {'pool':<10} {'offset':>10} {'size':>10} {'steps':>9}")
         for name, p in sorted(plan.placements.items(), key=lambda kv: (kv[1].pool, kv[1].offset, kv[0])):
             life = plan.lifetimes[name]
-            alias = f" (view of {p.alias_of})" if p.alias_of else ""
+            alias = f" (inside {p.alias_of})" if p.alias_of else ""
             lines.append(f"{name[-48:]:<48} {p.pool:<10} {p.offset:>10,} {p.size:>10,} "
                          f"{life.start:>4}-{life.end:<4}{alias}")
     return "\n".join(lines) + "\n"

@@ -98,3 +98,21 @@ def test_svg_draws_pool_limit_and_buffers(target):
     assert svg.startswith("<svg") and svg.rstrip().endswith("</svg>")
     assert 'stroke="red"' in svg
     assert svg.count("<rect") > len(plan.buffer_sizes)
+
+
+def test_concat_inputs_written_in_place_hand_computed(target):
+    # x(8) -> a(96 B), b(48 B) -> y = concat(a, b) (144 B) -> z(16 B)
+    b = Builder()
+    x = b.input("x", (1, 8, 1, 1))
+    b.op("Relu", (x,), "a", (1, 96, 1, 1))
+    b.op("Relu", (x,), "b", (1, 48, 1, 1))
+    b.concat(["a", "b"], "y")
+    b.op("Relu", ("y",), "z", (1, 16, 1, 1))
+    plan = plan_graph(b.graph(["z"]), target, tile="off")
+    # copying: a + b + y = 288 B at the concat; in place: y + z = 160 B at the last step
+    assert plan.untiled_lower_bound_bytes == plan.lower_bound_bytes == 160
+    y = plan.placements["y"]
+    assert plan.placements["a"].offset == y.offset and plan.placements["a"].alias_of == "y"
+    assert plan.placements["b"].offset == y.offset + 96 and plan.placements["b"].alias_of == "y"
+    assert plan.notes["inplace_concat_inputs"] == ["a", "b"]
+    check_placements(plan, target)
