@@ -82,3 +82,25 @@ def test_run_errors(models):
     assert res.exit_code == 3 and "expects" in res.output
     assert invoke(tmp / "m.qdq.onnx", "--input", tmp / "x.npy", "-o", tmp / "o.txt").exit_code == 3
     assert invoke(tmp / "m.qdq.onnx", "--input", tmp / "missing.npy", "-o", tmp / "o.npz").exit_code == 3
+
+
+def test_run_st_uint8_model_on_an_image(shared, tmp_path):
+    import onnxruntime as ort
+
+    from gideon_deploy.frontend import load_model
+    from gideon_deploy.interp.run import read_input
+    from gideon_deploy.quant.qdq import import_qdq
+
+    model = shared / "benchmarks" / "stm32n6" / "models" / "mobilenet_v2_035_128_fft_person.onnx"
+    image = sorted((IMAGES / "train").glob("*.png"))[5]
+    res = invoke(model, "--input", image, "-o", tmp_path / "st.npz")
+    assert res.exit_code == 0, res.output
+    sess = ort.InferenceSession(str(model), providers=["CPUExecutionProvider"])
+    i = sess.get_inputs()[0]
+    pixels = np.clip(np.rint(read_input(image, i.name, tuple(i.shape)) * 255), 0, 255).astype(np.uint8)
+    theirs = sess.run(None, {i.name: pixels})[0]
+    name = sess.get_outputs()[0].name
+    scale = float(import_qdq(load_model(model)).tensor(name).quant.scale)
+    with np.load(tmp_path / "st.npz") as z:
+        ours = z[name]
+    assert np.abs(ours - theirs).max() <= 2 * scale + 1e-6  # end to end: rounding differences compound
