@@ -53,13 +53,17 @@ Arithmetic (all integer at run time; see fixedpoint.py for ``requantize``)
   requantize((x + input_offset) << left_shift, multiplier, shift) + output_offset)``,
   M = s_in / s_out; ``identity`` when scales and zero points are equal (a copy).
 - average pool: ``acc = sum (x + input_offset)`` over the window's real
-  elements, ``y = requantize(acc, count_multiplier[n], count_shift[n]) + ...``
-  with n the divisor (window size, or real elements when count_include_pad=0),
-  M_n = s_in / (n s_out): one rounding.
+  elements, ``y = requantize(acc << left_shift, count_multiplier[n],
+  count_shift[n]) + output_offset`` with n the divisor (window size, or the real
+  elements when count_include_pad=0), M_n = s_in / (n s_out): one rounding.
+  Max pool: window max (padding never wins), then the requant. pad_bottom /
+  pad_right include the extension that ceil_mode needs.
 - resize linear: per axis ``index0, index1`` and ``weight1`` in Q10 (weight0 =
   1024 - weight1), computed in Python from the ONNX coordinate transform;
   ``acc = sum_{a,b} (x[a,b] + input_offset) wy_a wx_b`` (done separably, exact),
-  M = s_in / (s_out 2^20). Nearest: source indices computed in Python.
+  ``y = requantize(acc << left_shift, multiplier, shift) + output_offset``,
+  M = s_in / (s_out 2^20). Nearest: source indices (index0_h/_w) computed in
+  Python, then the requant.
 - ReduceMean/Sum/Max/Min over constant axes: as the global pools, count =
   number of reduced elements, M = s_in / (count s_out) for the mean.
 - unary non-linear ops (Sigmoid, Tanh, HardSigmoid, HardSwish, LeakyRelu,
@@ -79,8 +83,11 @@ Arithmetic (all integer at run time; see fixedpoint.py for ``requantize``)
   round_half_away(v * inv_output_scale / r)`` (int64), clamp.
 
 Every params dataclass below is frozen; field names are the C struct field
-names. Arrays are numpy int32 (multipliers, shifts, biases, tables of int32)
-or int8/uint8 (weights, lookup tables); everything else is a Python int/bool.
+names. Arrays are numpy int32 (multipliers, shifts, biases, resize indices and
+weights, the softmax exp table), int8/uint8 (weights, lookup tables, constant
+operands) or int64 (Gather indices); everything else is a Python int/bool/str
+or a tuple of ints. Softmax and L2Norm need 64-bit intermediates
+(inv_output_scale * e or v), everything else fits int32.
 """
 from __future__ import annotations
 
