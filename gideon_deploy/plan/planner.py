@@ -26,7 +26,7 @@ from ..target import Target, format_size
 from .liveness import compute_lifetimes, find_inplace_concats, find_views, op_steps
 from .memory import align_up, assign_pools, check_no_overlap, lower_bound
 from .order import choose_order
-from .tiling import band_candidates, find_regions, plan_segment, segment_sizes
+from .tiling import band_candidates, find_regions, plan_segment, segment_sizes, split_convex, worth_alone
 from .types import Lifetime, Placement, Plan, PoolUsage, Segment, Step
 
 TILE_MODES = ("auto", "off", "on")
@@ -140,15 +140,28 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
 
 
 def _tile_everything(graph: Graph, align: int, beam: int | None, inplace: bool) -> _Schedule:
-    segments = []
-    for k, ops in enumerate(find_regions(graph)):
-        best = None
-        for n in band_candidates(graph, ops):
-            seg = plan_segment(graph, ops, n, f"segment{k}")
-            if best is None or seg.line_buffer_bytes() < best.line_buffer_bytes():
-                best = seg
-        segments.append(best)
-    return _Schedule(graph, segments, align, beam, inplace)
+    """Tile the high-resolution part of every region; the cut giving the lowest peak wins.
+
+    A cut keeps the ops whose output is at least a fraction (all, 1/16, 1/8, 1/4,
+    1/2) of the region's largest map: tiling the small maps at the end of a
+    network can cost more line buffers than the whole maps it saves.
+    """
+    regions = find_regions(graph)
+    best = None
+    for frac in (0.0, 1 / 16, 1 / 8, 1 / 4, 1 / 2):
+        segments = []
+        for k, ops in enumerate(regions):
+            top = max(graph.tensors[graph.op(o).outputs[0]].nbytes for o in ops)
+            keep = [o for o in ops if graph.tensors[graph.op(o).outputs[0]].nbytes >= frac * top]
+            for j, piece in enumerate(split_convex(graph, keep)):
+                if len(piece) > 1 or worth_alone(graph, piece):
+                    segments.append(min((plan_segment(graph, piece, n, f"segment{k}_{j}")
+                                         for n in band_candidates(graph, piece)),
+                                        key=lambda seg: (seg.line_buffer_bytes(), seg.bands)))
+        schedule = _Schedule(graph, segments, align, beam, inplace)
+        if best is None or schedule.peak < best.peak:
+            best = schedule
+    return best
 
 
 def _tile_until_fits(graph: Graph, untiled: _Schedule, capacity: int, align: int,

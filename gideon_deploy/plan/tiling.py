@@ -146,16 +146,16 @@ def find_regions(graph: Graph) -> list[list[str]]:
             groups.setdefault(find(op.name), []).append(op.name)
     regions = []
     for ops in groups.values():
-        regions.extend(_split_convex(graph, ops))
-    return [r for r in regions if len(r) > 1 or _worth_alone(graph, r)]
+        regions.extend(split_convex(graph, ops))
+    return [r for r in regions if len(r) > 1 or worth_alone(graph, r)]
 
 
-def _worth_alone(graph: Graph, ops: list[str]) -> bool:
+def worth_alone(graph: Graph, ops: list[str]) -> bool:
     """A single op is a segment when its input halo lets it stream (a conv or pool on its own)."""
     return graph.op(ops[0]).kind in ("Conv", "MaxPool", "AveragePool")
 
 
-def _split_convex(graph: Graph, ops: list[str]) -> list[list[str]]:
+def split_convex(graph: Graph, ops: list[str]) -> list[list[str]]:
     """Split a group so that no path leaves it and comes back (then it runs as one step).
 
     ``tainted`` = the ops of the group reachable from an outside op that is itself
@@ -177,7 +177,7 @@ def _split_convex(graph: Graph, ops: list[str]) -> list[list[str]]:
     clean = [o for o in ops if o not in tainted]
     result = _components(graph, clean)
     for piece in _components(graph, [o for o in ops if o in tainted]):
-        result.extend(_split_convex(graph, piece))
+        result.extend(split_convex(graph, piece))
     return result
 
 
