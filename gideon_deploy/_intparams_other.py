@@ -140,7 +140,9 @@ def derive_concat(g: Graph, op: Op) -> ConcatParams:
         q, c = operand(g, op, name)
         rqs.append(requant_params(op, q, qo))
         consts.append(c)
-    return ConcatParams(axis=int(op.attrs.get("axis", 1)) % rank, inputs=tuple(rqs), input_consts=tuple(consts))
+    lo, hi = activation_bounds(op, qo)
+    return ConcatParams(axis=int(op.attrs.get("axis", 1)) % rank, inputs=tuple(rqs), input_consts=tuple(consts),
+                        activation_min=lo, activation_max=hi)
 
 
 # ---- pooling -------------------------------------------------------------

@@ -208,11 +208,16 @@ class MinMaxParams:
 
 @dataclass(frozen=True, eq=False)
 class ConcatParams:
-    """Concat along axis; inputs[i] requantizes input i to the output's scale."""
+    """Concat along axis; inputs[i] requantizes input i to the output's scale.
+
+    activation_min/max: the output's clamp bounds, already applied by each input's requant.
+    """
 
     axis: int
     inputs: tuple[RequantParams, ...]
     input_consts: tuple[np.ndarray | None, ...]
+    activation_min: int
+    activation_max: int
 
 
 @dataclass(frozen=True, eq=False)
