@@ -45,7 +45,8 @@ def run_case(b: Builder, out: str, fixed: dict, seed: int):
     params = derive_params(qg)
     ours = run_int8(qg, params, q_inputs)[out]
     ref = float_expected(qg, q_inputs)[out]
-    assert np.any(ours != ours.flat[0]) or ours.size == 1 or ref.size == 1 or np.all(ref == ref.flat[0])
+    if np.any(ref != ref.flat[0]):  # not a degenerate case: the integer result must vary too
+        assert np.any(ours != ours.flat[0])
     return qg, params, q_inputs, ours, ref
 
 
@@ -127,11 +128,10 @@ def test_pool_within_one_lsb_and_bands(kind, k, s, pad, include, h, w, data, see
     r = oh // 2
     if r == 0:
         return
-    top_in, bot_in = -p.pad_top, (r - 1) * s - p.pad_top + k
+    bot_in = (r - 1) * s - p.pad_top + k  # the first r output rows read input rows [-pad_top, bot_in)
     first = run_op(qg, qg.op("pool"), p, {"x": q_inputs["x"][:, :, 0:min(bot_in, h)]},
-                   pads=(p.pad_top, p.pad_left, bot_in - min(bot_in, h), p.pad_right))[out]
+                   pads=(p.pad_top, p.pad_left, max(0, bot_in - h), p.pad_right))[out]
     np.testing.assert_array_equal(first, ours[:, :, :r])
-    del top_in
 
 
 @SETTINGS
