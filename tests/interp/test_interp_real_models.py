@@ -81,3 +81,17 @@ def test_st_model_zoo_int8_every_op_within_one_lsb(shared, model):
         for name, theirs in run_ort_op(qg, op, values).items():
             d = np.abs(values[name].astype(np.int64) - theirs.astype(np.int64))
             assert d.max() <= 1, f"{model}: op {op.name} ({op.kind}) differs by {d.max()} LSB"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", SHARED_MODELS)
+def test_float_reference_matches_onnxruntime_on_real_models(shared, model):
+    from gideon_deploy.frontend import run_float as run_ort
+    from gideon_deploy.interp.float import run_float
+
+    g = fold_model(load_model(MODELS / model))
+    x = np.random.default_rng(0).uniform(0, 1, g.tensor(g.inputs[0]).shape).astype(np.float32)
+    theirs, ours = run_ort(g, {g.inputs[0]: x}), run_float(g, {g.inputs[0]: x})
+    for name in g.outputs:
+        span = float(np.abs(theirs[name]).max())
+        assert float(np.abs(ours[name] - theirs[name]).max()) <= 1e-4 * max(span, 1.0), name
