@@ -4,7 +4,9 @@
 chooses the qparams (quant/quantize.py), derives the integer op parameters
 (intparams.derive_params), exports the QDQ model (quant/qdq.py) and builds the
 quantization report (quant/report.py) on the first ``report_samples``
-calibration inputs. The graph must already be folded (passes.fold_model).
+calibration inputs. The graph must already be folded: ``quant.prefold.fold_for_int8``
+(better for int8) or ``passes.fold_model``; a conv read only through channel
+slices is split first (``split_channel_slices``, exact in float).
 """
 from __future__ import annotations
 
@@ -37,6 +39,9 @@ def quantize_model(graph: Graph, calib_source: str | Path | None = None, observe
     from .qdq import export_qdq
     from .report import build_report
 
+    from .prefold import split_channel_slices
+
+    graph = split_channel_slices(graph)  # exact; a no-op after fold_for_int8
     source = default_calibration_source() if calib_source is None else Path(calib_source)
     cal = calibrate(graph, source, observer=observer, samples=samples, preprocess=preprocess, quiet=quiet,
                     keep_inputs=report_samples)

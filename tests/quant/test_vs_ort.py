@@ -1,0 +1,30 @@
+"""On the shared models, our min-max int8 is not worse than onnxruntime's quantize_static (slow)."""
+from __future__ import annotations
+
+import pytest
+
+from gideon_deploy.frontend import load_model
+from gideon_deploy.intparams import derive_params
+from gideon_deploy.quant.calibrate import calibrate
+from gideon_deploy.quant.compare import ort_output_sqnr, ort_quantize_static, our_output_sqnr
+from gideon_deploy.quant.data import iter_calibration
+from gideon_deploy.quant.prefold import fold_for_int8
+from gideon_deploy.quant.quantize import quantize_graph
+from tests.conftest import IMAGES, MODELS, SHARED_MODELS
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SHARED_MODELS)
+def test_minmax_not_worse_than_quantize_static(name):
+    path = MODELS / name
+    calib = IMAGES / "calib"
+    folded = fold_for_int8(load_model(str(path)))
+    x = folded.inputs[0]
+    feeds = [{x: v} for v in iter_calibration(calib, folded.tensor(x).shape, samples=6)]
+    cal = calibrate(folded, calib, samples=6, quiet=True)
+    q = quantize_graph(folded, cal.ranges)
+    ours = our_output_sqnr(folded, q, derive_params(q), feeds[:2])
+    theirs = ort_output_sqnr(path, ort_quantize_static(path, feeds), feeds[:2])
+    print(name, "ours", ours, "quantize_static", theirs)
+    for out in theirs:
+        assert ours[out] >= theirs[out], (out, ours[out], theirs[out])
