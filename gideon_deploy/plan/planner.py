@@ -7,9 +7,11 @@
 4. Tiling (``tile="auto"``): only when the untiled lower bound exceeds the
    on-chip activation room. The segment alive at the peak step is tiled with
    more and more bands (2, 3, 4, 6, ...) until the schedule fits or nothing
-   tiled is at the peak any more. ``tile="on"`` tiles every region with the
-   band count that gives the least line-buffer memory, even where that costs
-   more than the untiled plan (a networks whose large maps shrink fast); ``tile="off"`` never tiles.
+   tiled is at the peak any more; when nothing fits, the candidate (that one,
+   every region tiled, untiled) with the fewest spilled bytes wins.
+   ``tile="on"`` tiles the high-resolution part of every region (the cut with
+   the lowest peak), even where that costs more than the untiled plan;
+   ``tile="off"`` never tiles.
 5. Weights: policy ``sram-if-room`` puts the largest weights that fit into the
    room on chip above the activations, the rest into the first other weights
    pool (flash); policy ``flash`` sends all weights there.
@@ -136,6 +138,10 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
             schedule = _tile_until_fits(graph, untiled, goal, primary.alignment, beam)
             if schedule.peak <= goal:
                 break
+        if schedule.peak > primary.size:  # nothing fits: the least spilled bytes win
+            everything = _tile_everything(graph, primary.alignment, beam, untiled.inplace)
+            plans = [_finish(graph, target, c, untiled, tile, room, policy) for c in (schedule, everything, untiled)]
+            return min(plans, key=lambda p: (p.spilled_bytes, p.activations_peak_bytes, len(p.segments)))
     return _finish(graph, target, schedule, untiled, tile, room, policy)
 
 
@@ -242,7 +248,7 @@ def _finish(graph: Graph, target: Target, s: _Schedule, untiled: _Schedule, tile
         warnings.append(f"SPILL: {format_size(spilled)} of activations do not fit on chip "
                         f"({format_size(room)} of on-chip activation pools) and go to external PSRAM "
                         f"({', '.join(sorted({where[b][0] for b in where if target.pools[where[b][0]].spill}))}): "
-                        "expect a large slow-down; try --tile auto or a smaller input")
+                        "expect a large slow-down; " + _spill_hint(graph, s, tile))
     order = tuple(o for step in s.steps for o in step.ops)
     return Plan(graph_name=graph.name, target_name=target.name, steps=tuple(s.steps), order=order,
                 order_exact=s.exact, onnx_order_peak_bytes=untiled.given_peak, buffer_sizes=sizes,
@@ -254,6 +260,15 @@ def _finish(graph: Graph, target: Target, s: _Schedule, untiled: _Schedule, tile
                 notes={"order_peak_bytes": s.peak, "onnx_order_peak_bytes": untiled.given_peak,
                        "untiled_order_peak_bytes": untiled.peak, "weights_policy": weights_policy,
                        "inplace_concat_inputs": sorted(s.offsets)})
+
+
+def _spill_hint(graph: Graph, s: _Schedule, tile: str) -> str:
+    if tile == "off":
+        return "try --tile auto or a smaller input"
+    whole = max((b for b in s.sizes if "@rows" not in b), key=lambda b: (s.sizes[b], b))
+    what = "a graph output" if whole in graph.outputs else "a tensor tiling cannot stream"
+    return (f"tiling cannot make it fit: {whole!r} ({format_size(s.sizes[whole])}, {what}) must exist whole; "
+            "use a smaller input")
 
 
 def _place_weights(graph: Graph, target: Target, high: dict[str, int],

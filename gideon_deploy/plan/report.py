@@ -19,8 +19,9 @@ from .types import Plan
 def format_report(plan: Plan, target: Target, tensors: bool = True) -> str:
     lines = [f"plan of {plan.graph_name} on {target.name} ({target.board}), tile={plan.tile_mode}"]
     ratio = plan.activations_peak_bytes / plan.lower_bound_bytes - 1 if plan.lower_bound_bytes else 0.0
-    lines.append(f"activations peak {plan.activations_peak_bytes:,} B ({format_size(plan.activations_peak_bytes)}), "
-                 f"lower bound {plan.lower_bound_bytes:,} B, overhead {ratio:.2%}")
+    lines.append(f"activations peak {plan.activations_peak_bytes:,} B ({format_size(plan.activations_peak_bytes)}, "
+                 f"summed over pools), lower bound {plan.lower_bound_bytes:,} B (all live bytes at the worst step), "
+                 f"overhead {ratio:.2%}")
     lines.append(f"order: chosen {'exact' if plan.order_exact else 'beam search'}, peak "
                  f"{plan.notes.get('untiled_order_peak_bytes', 0):,} B untiled vs the model's own order "
                  f"{plan.onnx_order_peak_bytes:,} B")
