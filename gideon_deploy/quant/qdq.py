@@ -13,8 +13,11 @@ expanded exactly as the float reference runs them); then
   then writes ``t__f``); a graph input stays float (uint8 for an imported uint8
   input, which only gets a DequantizeLinear).
 
-The result is the "QDQ, int8 activations and weights, per-channel" format that
-onnxruntime runs and ST Edge AI reads.
+An ``Affine`` (a per-channel map that did not fold) is exported as the int8
+depthwise 1x1 Conv the interpreter runs (``affine_as_depthwise``), so the
+export stays integer and onnxruntime computes the same map; importing it back
+gives that Conv. The result is the "QDQ, int8 activations and weights,
+per-channel" format that onnxruntime runs and ST Edge AI reads.
 
 Import (``import_qdq``) reads a graph loaded by the front end with its
 QuantizeLinear / DequantizeLinear ops and absorbs them into annotations,
@@ -46,7 +49,7 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from ..errors import UnsupportedModelError
-from ..ir import Graph, Op, QuantInfo, Tensor
+from ..ir import Graph, Op, QuantInfo, Tensor, unique_name
 from .quantize import PASS_THROUGH
 
 NP_TO_ONNX = {"int8": TensorProto.INT8, "uint8": TensorProto.UINT8, "int32": TensorProto.INT32,
@@ -98,10 +101,46 @@ def _q_node(src: str, base: str, out: str) -> onnx.NodeProto:
                             name=base + "__QuantizeLinear")
 
 
+def affine_as_depthwise(qgraph: Graph) -> Graph:
+    """Each 4-D Affine as the int8 depthwise 1x1 Conv that intparams.affine_params runs.
+
+    s_w[c] = max(|a_c| / 127, |b_c| / (s_in 2^24)) (1 where 0), w_c = rint(a_c / s_w[c]),
+    bias_c = rint(b_c / (s_in s_w[c])) -- the integers the interpreter uses, so that
+    onnxruntime on the export computes the same map.
+    """
+    tensors = dict(qgraph.tensors)
+    ops = []
+    for op in qgraph.ops:
+        x = qgraph.tensor(op.inputs[0])
+        a = qgraph.const(op.inputs[1]) if op.kind == "Affine" and len(op.inputs) > 1 else None
+        if a is None or len(x.shape) != 4 or x.quant is None or qgraph.tensor(op.inputs[1]).quant is not None:
+            ops.append(op)
+            continue
+        c = x.shape[1]
+        a = np.broadcast_to(np.asarray(a, np.float64).reshape(-1), (c,))
+        b_data = qgraph.const(op.inputs[2]) if len(op.inputs) > 2 and op.inputs[2] else None
+        b = np.zeros(c) if b_data is None else np.broadcast_to(np.asarray(b_data, np.float64).reshape(-1), (c,))
+        s_in = float(np.asarray(x.quant.scale).reshape(()))
+        s_w = np.maximum(np.abs(a) / 127.0, np.abs(b) / (s_in * 2.0 ** 24))
+        s_w = np.where(s_w > 0, s_w, 1.0)
+        w = np.clip(np.rint(a / s_w), -127, 127).astype(np.int8).reshape(c, 1, 1, 1)
+        bias = np.rint(b / (s_in * s_w)).astype(np.int32)
+        w_name, b_name = unique_name(tensors, op.name + ".dw_weight"), unique_name(tensors, op.name + ".dw_bias")
+        tensors[w_name] = Tensor(w_name, (c, 1, 1, 1), "int8", w,
+                                 QuantInfo(s_w.astype(np.float32), np.zeros(c, np.int8), 0, "int8"))
+        tensors[b_name] = Tensor(b_name, (c,), "int32", bias,
+                                 QuantInfo((s_in * s_w).astype(np.float32), np.zeros(c, np.int32), 0, "int32"))
+        attrs = {"dilations": [1, 1], "group": c, "kernel_shape": [1, 1], "pads": [0, 0, 0, 0], "strides": [1, 1]}
+        attrs.update({k: op.attrs[k] for k in ("clamp", "act") if k in op.attrs})
+        ops.append(Op("Conv", op.name, (op.inputs[0], w_name, b_name), op.outputs, attrs))
+    return qgraph.replace(tensors=tensors, ops=ops)
+
+
 def export_qdq(qgraph: Graph) -> onnx.ModelProto:
     """A QDQ ONNX model of the quantized graph (see the module docstring)."""
     from ..frontend import export_onnx
 
+    qgraph = affine_as_depthwise(qgraph)
     model = export_onnx(float_view(qgraph))
     g = model.graph
     inits = {i.name: i for i in g.initializer}
