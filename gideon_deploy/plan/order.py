@@ -15,8 +15,8 @@ best peak to reach S is
 a dynamic programme over the down-sets of the DAG, explored level by level
 (|S| = 0, 1, ...). For chains and series-parallel networks (residual blocks,
 Inception blocks, two heads) the down-sets are few and the search is exact.
-When a level holds more than ``beam`` states only the ``beam`` best (by peak,
-then memory) are kept: a beam search, reported as not exact.
+When a level holds more than ``beam`` states (default 24000 / steps, at
+least 48) only the ``beam`` best (by peak, then memory) are kept: a beam search, reported as not exact.
 """
 from __future__ import annotations
 
@@ -71,20 +71,25 @@ class _Problem:
         self.scratch = [sum(sizes[b] for b in s.scratch) for s in steps]
         self.mem0 = sum(self.size[root[t]] for t in dict.fromkeys(graph_inputs)
                         if self._freed(root[t], 0) is False)
+        # per step, as plain tuples for the inner loop: (size, writers) allocated, (size, readers) freed
+        self._alloc = [tuple((self.size[b], self.writers[b]) for b in a) for a in self.alloc]
+        self._free = [tuple((self.size[b], self.readers[b]) for b in t if b not in self.keep) for t in self.touch]
 
     def _freed(self, b: str, mask: int) -> bool:
         return b not in self.keep and (self.readers[b] & ~mask) == 0
 
     def run(self, i: int, mask: int, mem: int) -> tuple[int, int, int]:
         """Execute step i from state (mask, mem): (step peak, new mask, new mem)."""
-        new = sum(self.size[b] for b in self.alloc[i] if not self.writers[b] & mask)  # first writer allocates
-        peak = mem + new + self.scratch[i]
+        new = 0
+        for size, writers in self._alloc[i]:
+            if not writers & mask:  # the first writer of a buffer allocates it
+                new += size
         nmask = mask | (1 << i)
         nmem = mem + new
-        for b in self.touch[i]:
-            if self._freed(b, nmask):
-                nmem -= self.size[b]
-        return peak, nmask, nmem
+        for size, readers in self._free[i]:
+            if not readers & ~nmask:
+                nmem -= size
+        return mem + new + self.scratch[i], nmask, nmem
 
     def roots(self) -> frozenset[int]:
         return frozenset(i for i in range(self.n) if self.preds[i] == 0)
@@ -105,7 +110,7 @@ def choose_order(steps: Sequence[Step], root: Mapping[str, str], sizes: Mapping[
     problem = _Problem(steps, root, sizes, graph_inputs, graph_outputs)
     given = order_peak(problem, range(problem.n))
     if beam is None:
-        beam = max(64, 60000 // max(problem.n, 1))
+        beam = max(48, 24000 // max(problem.n, 1))
     # state: mask -> (peak, mem, ready, parent mask, step)
     level = {0: (problem.mem0, problem.mem0, problem.roots(), None, None)}
     history: list[dict] = [level]
