@@ -22,8 +22,8 @@ import numpy as np
 
 from ..errors import UnsupportedModelError
 from ..intparams import (AddParams, ConcatParams, ConvParams, GlobalPoolParams, L2NormParams,
-                         LutParams, MinMaxParams, MoveParams, MulParams, PoolParams, RequantParams,
-                         ResizeParams, SoftmaxParams)
+                         LutParams, MinMaxParams, MoveParams, MulParams, PoolParams, ReduceParams,
+                         RequantParams, ResizeParams, SoftmaxParams)
 from ..ir import Graph, Op
 
 C_TYPES = {"int8": "int8_t", "uint8": "uint8_t", "int32": "int32_t", "int16": "int16_t"}
@@ -34,7 +34,7 @@ STRUCTS = {  # params dataclass -> C struct (test_struct_sync checks the field n
     ConcatParams: "gd_concat_params_t", PoolParams: "gd_pool_params_t",
     GlobalPoolParams: "gd_global_pool_params_t", ResizeParams: "gd_resize_params_t",
     LutParams: "gd_lut_params_t", SoftmaxParams: "gd_softmax_params_t",
-    L2NormParams: "gd_l2norm_params_t",
+    L2NormParams: "gd_l2norm_params_t", ReduceParams: "gd_reduce_params_t",
 }
 
 
@@ -226,10 +226,11 @@ def bind_concat(g: Graph, op: Op, p: ConcatParams, namer: _Namer) -> Call:
     consts = [namer.array(f"const{i}", c) if c is not None else "NULL" for i, c in enumerate(p.input_consts)]
     consts_name = f"{namer.prefix}_consts"
     inner_name = namer.array("inner", np.array(inner, dtype=np.int32))
-    fields = [("axis", c_int(p.axis)), ("num_inputs", c_int(len(inner))), ("outer", c_int(outer)),
-              ("out_inner", c_int(sum(inner))), ("inner", inner_name), ("inputs", inputs),
-              ("input_consts", consts_name), ("activation_min", c_int(p.activation_min)),
-              ("activation_max", c_int(p.activation_max))]
+    scalars = [(f.name, c_int(getattr(p, f.name))) for f in dataclasses.fields(p)
+               if isinstance(getattr(p, f.name), (int, np.integer))]
+    fields = scalars + [("num_inputs", c_int(len(inner))), ("outer", c_int(outer)),
+                        ("out_inner", c_int(sum(inner))), ("inner", inner_name), ("inputs", inputs),
+                        ("input_consts", consts_name)]
     reads = [name for name in op.inputs if g.tensor(name).data is None]
     ins = ["NULL" if g.tensor(name).data is not None else f"{{t:{i}}}" for i, name in enumerate(op.inputs)]
     lst = "{list:" + ",".join(ins) + "}"
@@ -307,7 +308,26 @@ def bind_requant(g: Graph, op: Op, p: RequantParams, namer: _Namer) -> Call:
                 rows_function="gd_requant_rows_s8", rows_args=["&{p}", "{rows}", "{t:0}", "{o:0}"])
 
 
-BINDERS = {ConvParams: bind_conv, AddParams: bind_binary, MulParams: bind_binary, MinMaxParams: bind_binary,
+def bind_reduce(g: Graph, op: Op, p: ReduceParams, namer: _Namer) -> Call:
+    shape = g.tensor(op.inputs[0]).shape
+    pad = 4 - len(shape)
+    mask = [0] * 4
+    for ax in p.axes:
+        mask[pad + ax % len(shape)] = 1
+    fields = [("in_shape", c_list(shape4(shape))), ("axes", c_list(mask)), ("is_max", "1" if p.kind == "max" else "0"),
+              ("is_min", "1" if p.kind == "min" else "0")]
+    fields += [(k, v) for k, v in struct_fields_skip(p, namer, ("axes",))]
+    return Call(op.name, op.kind, "gd_reduce_s8", ["&{p}", "{t:0}", "{o:0}"],
+                structs=[Struct("gd_reduce_params_t", f"{namer.prefix}_p", fields)],
+                reads=[op.inputs[0]], writes=[op.outputs[0]], macs=int(math.prod(shape)))
+
+
+def struct_fields_skip(params: Any, namer: _Namer, skip: tuple[str, ...]) -> list[tuple[str, str]]:
+    return [(k, v) for k, v in struct_fields(dataclasses.replace(params, **{n: 0 for n in skip}), namer, "")
+            if k not in skip]
+
+
+BINDERS = {ReduceParams: bind_reduce, ConvParams: bind_conv, AddParams: bind_binary, MulParams: bind_binary, MinMaxParams: bind_binary,
            ConcatParams: bind_concat, PoolParams: bind_pool, GlobalPoolParams: bind_global_pool,
            ResizeParams: bind_resize, LutParams: bind_lut, SoftmaxParams: bind_axis_op,
            L2NormParams: bind_axis_op, RequantParams: bind_requant}

@@ -142,6 +142,14 @@ typedef struct {
     int32_t output_offset, activation_min, activation_max;
 } gd_l2norm_params_t;
 
+/* ReduceParams over a 4-D view of the input: axes[i] = 1 where dimension i is reduced
+ * (the dataclass lists the axes; Python turns them into this mask). */
+typedef struct {
+    int32_t in_shape[4], axes[4];
+    int32_t keepdims, count, is_max, is_min, left_shift;
+    int32_t input_offset, output_offset, multiplier, shift, activation_min, activation_max;
+} gd_reduce_params_t;
+
 /* Every MoveParams kind but depth_to_space lowers (in Python) to strided gathers:
  * y[a, b, c, d] = x[start + a*s0 + b*s1 + c*s2 + d*s3]. */
 typedef struct {
@@ -174,6 +182,7 @@ void gd_softmax_vector_s8(const gd_softmax_params_t *p, const int8_t *input, siz
                           size_t out_stride);
 void gd_l2norm_vector_s8(const gd_l2norm_params_t *p, const int8_t *input, size_t in_stride, int8_t *output,
                          size_t out_stride);
+void gd_reduce_s8(const gd_reduce_params_t *p, const int8_t *input, int8_t *output);
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
 void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const int8_t *input, int8_t *output);

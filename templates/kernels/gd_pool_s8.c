@@ -93,3 +93,44 @@ void gd_global_pool_s8(const gd_global_pool_params_t *p, int32_t is_max, const i
         output[c] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
     }
 }
+
+/* ReduceMean/Sum: requantize(sum(x + input_offset) << left_shift); ReduceMax/Min: the extreme
+ * value, then requantize((x + input_offset) << left_shift). Output elements in row-major order
+ * of the kept dimensions; |sum| <= 255 * count (checked in Python). */
+void gd_reduce_s8(const gd_reduce_params_t *p, const int8_t *input, int8_t *output)
+{
+    const int32_t *n = p->in_shape;
+    const int32_t s3 = 1, s2 = n[3], s1 = n[2] * n[3], s0 = n[1] * n[2] * n[3];
+    int32_t a, b, c, d, i, j, k, l;
+    size_t o = 0;
+    for (a = 0; a < (p->axes[0] ? 1 : n[0]); ++a) {
+        for (b = 0; b < (p->axes[1] ? 1 : n[1]); ++b) {
+            for (c = 0; c < (p->axes[2] ? 1 : n[2]); ++c) {
+                for (d = 0; d < (p->axes[3] ? 1 : n[3]); ++d) {
+                    int32_t acc = p->is_max ? -128 : (p->is_min ? 127 : 0), y;
+                    for (i = 0; i < (p->axes[0] ? n[0] : 1); ++i) {
+                        for (j = 0; j < (p->axes[1] ? n[1] : 1); ++j) {
+                            for (k = 0; k < (p->axes[2] ? n[2] : 1); ++k) {
+                                for (l = 0; l < (p->axes[3] ? n[3] : 1); ++l) {
+                                    const int32_t v = input[(a + i) * s0 + (b + j) * s1 + (c + k) * s2 + (d + l) * s3];
+                                    if (p->is_max) {
+                                        acc = (v > acc) ? v : acc;
+                                    } else if (p->is_min) {
+                                        acc = (v < acc) ? v : acc;
+                                    } else {
+                                        acc += v + p->input_offset;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    if (p->is_max || p->is_min) {
+                        acc += p->input_offset;
+                    }
+                    y = gd_requantize(gd_shl(acc, p->left_shift), p->multiplier, p->shift) + p->output_offset;
+                    output[o++] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+                }
+            }
+        }
+    }
+}

@@ -285,3 +285,14 @@ def test_moves(kernels, kind, seed):
     inits.append(numpy_helper.from_array(np.full((8, 1, 1, 1), 3.0, np.float32), "s_w"))
     nodes = [helper.make_node("Conv", ["x0", "s_w"], ["x"], group=8, kernel_shape=[1, 1]), node]
     check_model(kernels, make_model(nodes, [("x0", shape)], ["y"], inits), seed, bands=2)
+
+
+@SETTINGS
+@given(st.sampled_from(["ReduceMean", "ReduceSum", "ReduceMax", "ReduceMin"]),
+       st.sampled_from([[1], [2, 3], [1, 3], [3]]), st.integers(0, 1), st.integers(0, 2 ** 16))
+def test_reduce(kernels, kind, axes, keepdims, seed):
+    inits = [numpy_helper.from_array(np.array(axes, np.int64), "axes")]
+    node = helper.make_node(kind, ["x", "axes"], ["y"], keepdims=keepdims)
+    model = make_model([node], [("x", [1, 3, 4, 5])], ["y"], inits)
+    model.opset_import[0].version = 18
+    check_model(kernels, model, seed)

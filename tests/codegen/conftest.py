@@ -1,0 +1,45 @@
+"""Fixtures of the codegen tests: the tiny model generated once per session."""
+from __future__ import annotations
+
+import pickle
+
+import pytest
+
+from gideon_deploy.frontend.onnx_import import load_proto
+from gideon_deploy.passes import fold_model
+from gideon_deploy.plan.planner import plan_graph
+from gideon_deploy.target import load_target
+
+from .tiny import quantize_for_test, tiny_onnx
+
+
+def tiny_build(out, tile: str = "off", threshold="0.005", h: int = 16, w: int = 24):
+    """Generate the tiny model (deterministic: fixed seeds) into ``out`` as `compile` would."""
+    from gideon_deploy.codegen.compile import SPEC_FILE
+    from gideon_deploy.codegen.emit import generate
+    from gideon_deploy.codegen.firmware import write_firmware
+    from gideon_deploy.codegen.handoff import write_handoff
+
+    graph = fold_model(load_proto(tiny_onnx(h=h, w=w)))
+    qgraph, params = quantize_for_test(graph)
+    target = load_target("stm32n6")
+    plan = plan_graph(qgraph, target, tile=tile)
+    generated = generate(qgraph, params, plan, target, out, threshold=threshold if threshold == "adaptive"
+                         else float(threshold))
+    write_firmware(out, qgraph, plan, target, generated)
+    write_handoff(out, qgraph, plan, target)
+    with open(out / SPEC_FILE, "wb") as f:
+        pickle.dump({"qgraph": qgraph, "params": params}, f, protocol=4)
+    return qgraph, params, plan, generated
+
+
+@pytest.fixture(scope="session")
+def tiny_untiled(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny_untiled")
+    return out, tiny_build(out, "off", h=32, w=48)
+
+
+@pytest.fixture(scope="session")
+def tiny_tiled(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tiny_tiled")
+    return out, tiny_build(out, "on", "adaptive", h=32, w=48)

@@ -1,0 +1,33 @@
+/* gd_memory_map.h - the memory map of "tiny" on target stm32n6.
+ * Generated file: pool base addresses and sizes from the target description, arena sizes and
+ * every tensor's byte offset inside its arena from the plan. Plain macros, so a linker script
+ * (through the C preprocessor) can use them as well as C.
+ */
+#ifndef GD_MEMORY_MAP_H
+#define GD_MEMORY_MAP_H
+
+#define GD_POOL_CPURAM1_BASE 0x34064000u
+#define GD_POOL_CPURAM1_SIZE 638976u
+#define GD_POOL_HYPERRAM_BASE 0x90000000u
+#define GD_POOL_HYPERRAM_SIZE 16777216u
+#define GD_POOL_NPURAM_BASE 0x34100000u
+#define GD_POOL_NPURAM_SIZE 2883584u
+#define GD_POOL_OCTOFLASH_BASE 0x70380000u
+#define GD_POOL_OCTOFLASH_SIZE 63963136u
+
+#define GD_ARENA_NPURAM_BYTES 4224
+#define GD_WEIGHTS_BYTES 1436
+
+/* Tensor offsets inside their arenas (views share their base's offset). */
+#define GD_OFF_T0 3072 /* npuRAM: image (768 B) */
+#define GD_OFF_T1 0 /* npuRAM: r1 (3072 B) */
+#define GD_OFF_T2 3072 /* npuRAM: p1 (768 B) */
+#define GD_OFF_T3 0 /* npuRAM: r2 (768 B) */
+#define GD_OFF_T4 3840 /* npuRAM: s1o (384 B) */
+#define GD_OFF_T5 2304 /* npuRAM: score (384 B) */
+#define GD_OFF_T6 768 /* npuRAM: dwo (768 B) */
+#define GD_OFF_T7 1536 /* npuRAM: res (768 B) */
+#define GD_OFF_T8 0 /* npuRAM: d1o (384 B) */
+#define GD_OFF_T9 384 /* npuRAM: desc (384 B) */
+
+#endif /* GD_MEMORY_MAP_H */

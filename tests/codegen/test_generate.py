@@ -1,0 +1,104 @@
+"""generate(): golden files, struct/field sync with intparams, arenas equal the plan, strict builds."""
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from gideon_deploy import intparams
+from gideon_deploy.codegen.bindings import STRUCTS
+from gideon_deploy.codegen.emit import TEMPLATES
+from gideon_deploy.codegen.toolchain import ARM_FLAGS, WARN_FLAGS, compile_arm_object, run_tool
+from gideon_deploy.paths import templates_dir
+
+from .ckernels import parse_structs
+from .conftest import tiny_build
+
+GOLDEN = Path(__file__).parent / "golden"
+REGEN = os.environ.get("GIDEON_REGEN_GOLDEN") == "1"
+
+
+def test_struct_fields_match_intparams():
+    """Every non-string field of every params dataclass is a field of its C struct."""
+    c_structs = parse_structs()
+    for cls, cname in STRUCTS.items():
+        c_fields = {f for f, _, _ in c_structs[cname]}
+        for f in dataclasses.fields(cls):
+            if f.type in ("str", str) or f.name in ("kind", "mode"):
+                continue
+            assert f.name in c_fields, f"{cls.__name__}.{f.name} has no field in C struct {cname}"
+
+
+def test_every_params_family_has_a_binding():
+    from gideon_deploy.codegen.bindings import BINDERS
+
+    for cls in intparams.PARAM_TYPES:
+        assert cls in BINDERS or cls is intparams.MoveParams, f"{cls.__name__} has no C binding"
+
+
+@pytest.fixture(scope="module")
+def golden_build(tmp_path_factory):
+    out = tmp_path_factory.mktemp("golden")
+    tiny_build(out, "off")
+    return out
+
+
+def test_golden_files(golden_build):
+    """The generated glue equals tests/codegen/golden (GIDEON_REGEN_GOLDEN=1 rewrites it)."""
+    names = list(TEMPLATES) + ["gd_build.json", "model.mpool", "firmware/stm32n6/stm32n6.ld"]
+    if REGEN:
+        shutil.rmtree(GOLDEN, ignore_errors=True)
+        for n in names:
+            (GOLDEN / n).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(golden_build / n, GOLDEN / n)
+    for n in names:
+        assert (GOLDEN / n).is_file(), f"golden file {n} missing: run GIDEON_REGEN_GOLDEN=1 pytest {__file__}"
+        assert (golden_build / n).read_text() == (GOLDEN / n).read_text(), \
+            f"{n} differs from its golden copy (regenerate with GIDEON_REGEN_GOLDEN=1 if the change is intended)"
+
+
+@pytest.mark.cc
+def test_golden_compiles_strict_host(tmp_path):
+    """The golden sources with the kernels build with gcc -std=c99 -Wall -Wextra -Werror -pedantic."""
+    kernels = templates_dir() / "kernels"
+    for src in [GOLDEN / "gd_model.c", GOLDEN / "gd_weights.c"]:
+        run_tool(["gcc", *WARN_FLAGS, "-O2", "-DGD_DEBUG", "-DGD_LAYER_DUMP", f"-I{GOLDEN}", f"-I{kernels}",
+                  "-c", str(src), "-o", str(tmp_path / (src.stem + ".o"))])
+
+
+@pytest.mark.arm
+def test_golden_compiles_cortex_m55(tmp_path):
+    kernels = templates_dir() / "kernels"
+    for src in [GOLDEN / "gd_model.c", GOLDEN / "gd_weights.c", *sorted(kernels.glob("*.c"))]:
+        compile_arm_object(src, tmp_path / (src.stem + ".o"), include=[GOLDEN, kernels], extra=["-DGD_USE_SECTIONS"])
+    assert "-mcpu=cortex-m55" in ARM_FLAGS
+
+
+def test_arenas_are_the_plan(tiny_tiled):
+    out, (qgraph, params, plan, generated) = tiny_tiled
+    for pool, size in generated.arenas.items():
+        assert size == plan.pools[pool].activations_bytes
+    text = (out / "gd_memory_map.h").read_text()
+    for pool, size in generated.arenas.items():
+        assert f"#define GD_ARENA_{pool.upper()}_BYTES {size}" in text
+    for name, p in plan.placements.items():
+        if p.pool in generated.arenas:
+            assert re.search(rf"#define GD_OFF_T\d+ {p.offset} /\* {p.pool}: {re.escape(name)} ", text), name
+
+
+def test_no_allocation_vla_or_recursion():
+    """The kernels and templates never allocate: no malloc/calloc/free, no alloca."""
+    for path in list((templates_dir() / "kernels").glob("*.[ch]")) + list((templates_dir() / "codegen").glob("*")):
+        text = re.sub(r"/\*.*?\*/", "", path.read_text(), flags=re.S)
+        assert not re.search(r"\b(malloc|calloc|realloc|free|alloca)\s*\(", text), path.name
+
+
+def test_call_sites_commented(tiny_untiled):
+    out, (qgraph, *_rest) = tiny_untiled
+    text = (out / "gd_model.c").read_text()
+    for op in qgraph.ops:
+        assert re.search(rf"/\* op {re.escape(op.name)} \({op.kind}\): \d+ MACs", text), op.name
