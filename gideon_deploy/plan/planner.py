@@ -20,8 +20,6 @@ from __future__ import annotations
 
 from typing import Sequence
 
-import numpy as np
-
 from ..errors import BadInputError
 from ..ir import Graph
 from ..target import Target, format_size
@@ -29,7 +27,7 @@ from .liveness import compute_lifetimes, find_inplace_concats, find_views, op_st
 from .memory import align_up, assign_pools, check_no_overlap, lower_bound
 from .order import choose_order
 from .tiling import band_candidates, find_regions, plan_segment, segment_sizes, split_convex, worth_alone
-from .types import Lifetime, Placement, Plan, PoolUsage, Segment, Step
+from .types import Placement, Plan, PoolUsage, Segment, Step
 
 TILE_MODES = ("auto", "off", "on")
 SHAPE_INPUT_OPS = ("Reshape", "Resize", "Slice", "Pad", "Expand", "Tile", "Squeeze", "Unsqueeze",
@@ -295,17 +293,3 @@ def _place_weights(graph: Graph, target: Target, high: dict[str, int],
     for p in placed.values():
         used[p.pool] = used.get(p.pool, 0) + p.size
     return placed, used
-
-
-def plan_lifetime(plan: Plan, name: str) -> Lifetime:
-    return plan.lifetimes[name]
-
-
-def step_live_bytes(plan: Plan) -> list[int]:
-    """Activation bytes live during each step of the plan."""
-    delta = np.zeros(len(plan.steps) + 1, dtype=np.int64)
-    for b, s in plan.buffer_sizes.items():
-        life = plan.lifetimes[b]
-        delta[life.start] += s
-        delta[life.end + 1] -= s
-    return [int(x) for x in np.cumsum(delta)[:-1]]

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 from conftest import MODELS, SHARED
-from graphs import prune_to
 
 from gideon_deploy.interp.int8 import run_int8
 from gideon_deploy.intparams import derive_params
