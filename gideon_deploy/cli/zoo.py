@@ -35,8 +35,17 @@ def list_cmd() -> None:
 @click.option("--seed", help="Seed of the untrained weights (default 0).")
 @click.option("--weights", help="A state dict (.pth) to load, e.g. MagicLeap's superpoint_v1.pth.")
 @click.option("--adaptive-threshold", type=float, help="Detection threshold to record in the metadata.")
-def export_cmd(name: str, output: str, adaptive_threshold: float | None, **options) -> None:
+@click.option("--pretrained", is_flag=True, help="gideon: the bundled distilled model (default options only).")
+def export_cmd(name: str, output: str, adaptive_threshold: float | None, pretrained: bool, **options) -> None:
     """Export zoo model NAME (gideon or superpoint) to ONNX; prints its size figures."""
+    if pretrained:
+        from ..zoo.distill import export_pretrained
+
+        if adaptive_threshold is not None:
+            options["adaptive_threshold"] = adaptive_threshold
+        fig = export_pretrained(output, name, **options)
+        click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): {name}, {fig['metadata'].get('weights')}")
+        return
     fig = zoo_lib.export(name, output, adaptive_threshold=adaptive_threshold, **options)
     click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): {name} at 1x1x{fig['height']}x{fig['width']}")
     click.echo(f"  params {fig['params']:,} ({fig['conv_layers']} convs)")
@@ -49,4 +58,7 @@ def export_cmd(name: str, output: str, adaptive_threshold: float | None, **optio
 
 
 def register(group: click.Group) -> None:
+    from .zoo_distill import distill_cmd
+
+    zoo.add_command(distill_cmd)
     group.add_command(zoo)

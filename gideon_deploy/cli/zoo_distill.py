@@ -1,0 +1,88 @@
+"""`gideon-deploy zoo distill --teacher T.onnx --images DIR [DIR...] [student options] -o OUT.onnx`."""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..errors import BadInputError
+
+STUDENT_OPTIONS = ("norm", "act", "desc_dim", "blocks", "channels", "height", "width")
+
+
+class _Bar:
+    """A one-line progress bar on stderr: phase, bar, count, and the last losses."""
+
+    def __init__(self) -> None:
+        self.phase = None
+
+    def __call__(self, phase: str, i: int, n: int, info: dict) -> None:
+        if 0 < i < n and i % max(1, n // 200) and phase == self.phase:
+            return
+        if phase != self.phase and self.phase is not None:
+            sys.stderr.write("\n")
+        self.phase = phase
+        width = 30
+        filled = width * i // max(n, 1)
+        extra = "  ".join(f"{k} {v:.4f}" for k, v in sorted(info.items()))
+        sys.stderr.write(f"\r{phase:<24} [{'#' * filled}{'.' * (width - filled)}] {i}/{n}  {extra}")
+        if i >= n:
+            sys.stderr.write("\n")
+            self.phase = None
+        sys.stderr.flush()
+
+
+def _split_dirs(values: tuple[str, ...]) -> list[str]:
+    return [p for v in values for p in v.split(",") if p]
+
+
+@click.command("distill")
+@click.option("--teacher", required=True, help="Teacher ONNX (SuperPoint-style or ALIKE-style outputs).")
+@click.option("--images", required=True, multiple=True,
+              help="Folder of training photos (repeatable, or comma-separated).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Student .onnx to write.")
+@click.option("--norm", help="Student norm: affine (default) or batchnorm.")
+@click.option("--act", help="Student activation: relu (default) or pwl.")
+@click.option("--desc-dim", help="Student descriptor size, 8..512 (default 64).")
+@click.option("--blocks", help="Student body blocks (default inception,residual,inception,residual).")
+@click.option("--channels", help="Student body width (default 96).")
+@click.option("--height", help="Input height; must equal the teacher's (default 192).")
+@click.option("--width", help="Input width; must equal the teacher's (default 256).")
+@click.option("--steps", type=int, default=3000, show_default=True, help="Training steps (in total, on resume).")
+@click.option("--batch", type=int, default=8, show_default=True, help="Samples per step.")
+@click.option("--crop", type=int, default=128, show_default=True,
+              help="Square training crop in pixels (multiple of 8); 0: the full image.")
+@click.option("--augs", type=int, default=16, show_default=True,
+              help="Augmented samples per training photo (teacher targets cached once each).")
+@click.option("--val-every", type=int, default=50, show_default=True,
+              help="Steps between validations (scheduler epochs) and checkpoints.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the student and the data.")
+@click.option("--threads", type=int, default=2, show_default=True, help="torch threads.")
+@click.option("--checkpoint", type=click.Path(file_okay=False),
+              help="Folder for the checkpoint and the cached teacher targets (resumes from it).")
+@click.option("--heatmap-output", help="Teacher detector output name (default: detected).")
+@click.option("--desc-output", help="Teacher descriptor output name (default: detected).")
+def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, seed, threads, checkpoint,
+                heatmap_output, desc_output, **student) -> None:
+    """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
+    from ..zoo.distill import DistillConfig, distill
+
+    if crop < 0 or val_every < 1 or augs < 1:
+        raise BadInputError("--crop must be >= 0, --val-every and --augs >= 1")
+    cfg = DistillConfig(steps=steps, batch=batch, seed=seed, crop=crop or None, augs=augs,
+                        val_every=val_every, threads=threads)
+    options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
+    s = distill(teacher, _split_dirs(images), output, student=options, config=cfg, checkpoint=checkpoint,
+                heatmap_output=heatmap_output, desc_output=desc_output, progress=_Bar())
+    fig = s["figures"]
+    click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): gideon distilled from {s['teacher']} "
+               f"({s['teacher_family']} family)")
+    click.echo(f"  photos {s['train_photos']} train + {s['val_photos']} validation; samples "
+               f"{s['train_samples']} + {s['val_samples']}; teacher keypoints/sample "
+               f"{s['teacher_keypoints_per_sample']:.1f}")
+    click.echo(f"  steps {s['steps']} ({s['steps_this_run']} this run, {s['seconds_this_run']:.0f} s)")
+    if s["history"]:
+        h = s["history"][-1]
+        click.echo(f"  validation det {h['val_det']:.4f} desc {h['val_desc']:.4f} lr {h['lr']:.2e}")
+    thr = s["adaptive_threshold"]
+    click.echo(f"  adaptive threshold {thr:.5f}" if thr is not None else "  adaptive threshold: none")

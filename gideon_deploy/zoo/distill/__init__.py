@@ -1,0 +1,81 @@
+"""Distillation of a Gideon student from a teacher ONNX (the paper's section 2), see docs/distill.md.
+
+API:
+- ``distill(teacher, images, output, *, student=None, config=None, checkpoint=None, progress=None) -> dict``:
+  train (or resume) and write the student ONNX with its adaptive threshold in the
+  metadata; returns a summary (steps, seconds, validation history, threshold, figures).
+- ``pretrained_path()`` / ``export_pretrained(output, **options)``: the bundled
+  distilled default model (zoo/weights/gideon_default.onnx).
+- Losses and the EMA threshold: ``losses``; augmentation: ``augment``; teacher
+  targets: ``teacher``; the loop: ``train``.
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from ...errors import BadInputError
+from .pretrained import export_pretrained, pretrained_path
+from .train import DistillConfig, Progress
+
+__all__ = ["DistillConfig", "distill", "export_pretrained", "pretrained_path", "student_onnx"]
+
+MIN_THRESHOLD = 2.0 ** -16
+
+
+def student_onnx(module, options: dict[str, Any], adaptive_threshold: float | None,
+                 provenance: dict[str, Any]) -> tuple[bytes, dict]:
+    """ONNX bytes of a trained student: the zoo's export plus ``weights``/``distill`` metadata."""
+    import onnx
+
+    from .. import onnx_model
+
+    thr = None if adaptive_threshold is None else max(MIN_THRESHOLD, float(adaptive_threshold))
+    data, fig = onnx_model("gideon", module=module, adaptive_threshold=thr, **options)
+    model = onnx.load_from_string(data)
+    meta = {p.key: p.value for p in model.metadata_props}
+    meta["weights"] = f"distilled from {provenance['teacher']}"
+    meta["distill"] = json.dumps(provenance, sort_keys=True)
+    del model.metadata_props[:]
+    for k in sorted(meta):
+        model.metadata_props.add(key=k, value=meta[k])
+    return model.SerializeToString(), fig
+
+
+def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *,
+            student: dict[str, Any] | None = None, config: DistillConfig | None = None,
+            checkpoint: str | Path | None = None, heatmap_output: str | None = None,
+            desc_output: str | None = None, progress: Progress | None = None) -> dict:
+    """Distil a Gideon (options ``student``, as for zoo export) from ``teacher``; write ``output``."""
+    from ..onnx_export import check_output_path, write_atomic
+    from ..options import parse_options
+    from .teacher import Teacher
+    from .train import run_training
+
+    if not images:
+        raise BadInputError("--images: give at least one folder of training photos")
+    check_output_path(output)
+    options = {k: v for k, v in (student or {}).items() if v is not None}
+    if "weights" in options:
+        raise BadInputError("--weights: distillation starts from the seeded student; leave it out")
+    parse_options("gideon", **options)
+    cfg = config or DistillConfig()
+    options.setdefault("seed", cfg.seed)
+    cfg.student = options
+    if cfg.steps < 1 or cfg.batch < 1:
+        raise BadInputError(f"--steps {cfg.steps} / --batch {cfg.batch}: both must be positive")
+    t = Teacher(teacher, heatmap_output, desc_output)
+    folder = Path(checkpoint) if checkpoint is not None else Path(tempfile.gettempdir()) / "gideon-distill-cache"
+    trainer, summary = run_training(t, images, cfg, folder, progress)
+    provenance = {"teacher": t.path.name, "images": sorted(Path(d).name for d in images),
+                  "steps": summary["steps"], "batch": cfg.batch, "crop": cfg.crop, "seed": cfg.seed,
+                  "augs": cfg.augs}
+    data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance)
+    fig["path"] = str(write_atomic(output, data))
+    fig["bytes"] = len(data)
+    summary["figures"] = fig
+    summary["teacher"] = t.path.name
+    summary["teacher_family"] = t.family
+    return summary

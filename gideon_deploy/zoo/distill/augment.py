@@ -1,0 +1,104 @@
+"""Training data for distillation: seeded augmented samples and their on-the-fly transforms.
+
+Two stages, both deterministic for a seed:
+
+1. ``augmented_sample(img, rng, size)`` - once per (photo, augmentation index), before
+   the teacher sees it (its targets are cached, see teacher.py):
+   grey (ITU-R 601 luma) -> resize so the shorter side is 256 (area) -> centre crop
+   256 x 256 -> rotation by k * 90 degrees (k uniform in 0..3; the square keeps its
+   shape) -> with probability 1/2 a random homography (eval.datasets.random_homography:
+   rotation +-25 deg, scale 0.7-1.4, corner jitter, shift; reflected borders, so no
+   artificial black edges) -> with probability 1/2 a photometric change
+   (eval.datasets.photometric_change: gamma, gain, bias, shading ramp, noise) ->
+   centre crop to ``size`` (192 x 256). The generator for photo i, augmentation j
+   is ``np.random.default_rng([seed, i, j])``.
+
+2. ``crop_transform`` - every training step, on a sample *and* its teacher targets
+   together: a random crop of ``crop`` x ``crop`` pixels aligned to the 8-pixel
+   grid (so the 1/8 descriptor grid is cropped exactly), then one of the eight
+   symmetries of the square (rotation by 0/90/180/270, optionally a horizontal
+   flip). A square crop is what makes 90/270 rotations possible within a batch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...errors import BadInputError
+from ...eval.adapters import resize_image, to_grey
+from ...eval.datasets import photometric_change, random_homography
+
+BASE = 256
+CELL = 8
+
+
+def square_base(img: np.ndarray, side: int = BASE) -> np.ndarray:
+    """Grey uint8, shorter side resized to ``side``, centre crop side x side."""
+    g = to_grey(img)
+    h, w = g.shape
+    s = side / min(h, w)
+    nh, nw = max(side, round(h * s)), max(side, round(w * s))
+    g = resize_image(g, (nh, nw))
+    y0, x0 = (nh - side) // 2, (nw - side) // 2
+    return np.ascontiguousarray(g[y0:y0 + side, x0:x0 + side])
+
+
+def centre_crop(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    h, w = img.shape[:2]
+    th, tw = size
+    if th > h or tw > w:
+        raise BadInputError(f"cannot crop {h}x{w} to {th}x{tw}: the model input must fit in {BASE}x{BASE}")
+    y0, x0 = (h - th) // 2, (w - tw) // 2
+    return np.ascontiguousarray(img[y0:y0 + th, x0:x0 + tw])
+
+
+def augmented_sample(img: np.ndarray, rng: np.random.Generator, size: tuple[int, int]) -> np.ndarray:
+    """One augmented grey uint8 image of shape ``size`` (see module docstring)."""
+    import cv2
+
+    g = square_base(img)
+    g = np.ascontiguousarray(np.rot90(g, int(rng.integers(0, 4))))
+    if rng.random() < 0.5:
+        H = random_homography(rng, g.shape)
+        g = cv2.warpPerspective(g, H, (g.shape[1], g.shape[0]), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REFLECT_101)
+    if rng.random() < 0.5:
+        g = photometric_change(rng, g)
+    return centre_crop(g, size)
+
+
+@dataclass(frozen=True)
+class Transform:
+    """An 8-aligned h x w crop at (y, x), then ``rot`` quarter turns and a horizontal flip."""
+
+    y: int
+    x: int
+    h: int
+    w: int
+    rot: int
+    flip: bool
+
+    def apply(self, a: np.ndarray, cell: int = 1) -> np.ndarray:
+        """Apply to an array whose last two axes are the image (cell 1) or its 1/8 grid (cell 8)."""
+        y, x, h, w = self.y // cell, self.x // cell, self.h // cell, self.w // cell
+        out = a[..., y:y + h, x:x + w]
+        out = np.rot90(out, self.rot, axes=(-2, -1))
+        if self.flip:
+            out = out[..., :, ::-1]
+        return np.ascontiguousarray(out)
+
+
+def random_transform(rng: np.random.Generator, size: tuple[int, int], side: int | None) -> Transform:
+    """A uniformly random grid-aligned square crop and symmetry of the square.
+
+    ``side`` None: no crop; the rotation is then 0 or 180 degrees (the shape stays).
+    """
+    h, w = size
+    if side is None:
+        return Transform(0, 0, h, w, 2 * int(rng.integers(0, 2)), bool(rng.integers(0, 2)))
+    if side % CELL or side > min(h, w) or side < CELL:
+        raise BadInputError(f"--crop {side}: must be a multiple of {CELL} in [{CELL}, {min(h, w)}]")
+    y = CELL * int(rng.integers(0, (h - side) // CELL + 1))
+    x = CELL * int(rng.integers(0, (w - side) // CELL + 1))
+    return Transform(y, x, side, side, int(rng.integers(0, 4)), bool(rng.integers(0, 2)))

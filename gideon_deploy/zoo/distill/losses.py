@@ -1,0 +1,129 @@
+"""Distillation losses of the Gideon paper (section 2), the uncertainty weights and the EMA threshold.
+
+Detection (CornerNet's focal loss with Gaussian soft labels)
+    Teacher keypoints: the teacher heatmap's NMS survivors (radius 4) at or above
+    0.005, binarised (teacher.py). Soft labels ``y = max_k exp(-|p - k|^2 / 2 sigma^2)``
+    over keypoints k within ``radius`` pixels (sigma 1, radius 3), so ``y = 1``
+    exactly at the keypoints. With the student probability p (full-resolution
+    heatmap, softmax over 65 channels, dustbin dropped, pixel shuffle):
+
+        L_det = -1/N_pos * sum_pixels { (1 - p)^a log p                 if y = 1
+                                       (1 - y)^b p^a log(1 - p)         otherwise }
+
+    a = 2, b = 4, N_pos = max(1, number of keypoints); logs are of p clamped to
+    [eps, 1 - eps], eps = 1e-6. Zero when p equals the binary labels.
+
+Descriptors (relational distillation)
+    Student and teacher descriptor maps at 1/8 resolution, L2-normalised, as
+    N = h*w vectors; self-similarity ``S = D D^T`` (cosine, N x N, the diagonal
+    included); per row ``P = softmax(S_t / tau)``, ``Q = softmax(S_s / tau)``:
+
+        L_desc = 1/N sum_i KL(P_i || Q_i) = 1/N sum_i sum_j P_ij (log P_ij - log Q_ij)
+
+    averaged over the batch; tau = 0.1. Zero when the similarity matrices are
+    equal; the descriptor sizes of student and teacher may differ.
+
+Balance (Kendall et al., uncertainty weighting)
+    ``L = exp(-s_det) L_det + s_det + exp(-s_desc) L_desc + s_desc`` with learned
+    log-variances s (initialised at 0) during training; validation uses the plain
+    sum ``L_det + L_desc``.
+
+Adaptive threshold
+    The EMA of eval.keypoints (H7's definition, the one the post-processing uses):
+    per frame the mean of the H*W/64 largest score levels, EMA momentum 0.9 in
+    integer levels; updated with every training image's student heatmap. Its
+    value in [0, 1] is ``level * 2^-16``, written to the ONNX metadata
+    ``adaptive_threshold``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ...eval.keypoints import ema_update, fixed_point_scores, top_pixel_mean
+
+ALPHA, BETA = 2.0, 4.0
+SIGMA, RADIUS = 1.0, 3
+TAU = 0.1
+EPS = 1e-6
+
+
+def gaussian_soft_labels(keypoints: torch.Tensor, sigma: float = SIGMA, radius: int = RADIUS) -> torch.Tensor:
+    """B x H x W binary keypoint maps -> soft labels (the max of the Gaussians around each keypoint)."""
+    k = keypoints.float()
+    h, w = k.shape[-2:]
+    padded = F.pad(k, (radius, radius, radius, radius))
+    out = torch.zeros_like(k)
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            g = float(np.exp(-(dy * dy + dx * dx) / (2.0 * sigma * sigma)))
+            shifted = padded[..., radius + dy:radius + dy + h, radius + dx:radius + dx + w]
+            out = torch.maximum(out, shifted * g)
+    return out
+
+
+def focal_loss(prob: torch.Tensor, keypoints: torch.Tensor, sigma: float = SIGMA,
+               radius: int = RADIUS) -> torch.Tensor:
+    """CornerNet focal loss of probabilities (B x H x W or B x 1 x H x W) against binary keypoints."""
+    p = prob.reshape(keypoints.shape).clamp(EPS, 1.0 - EPS)
+    y = gaussian_soft_labels(keypoints, sigma, radius)
+    pos = keypoints > 0.5
+    pos_term = (1.0 - p) ** ALPHA * torch.log(p)
+    neg_term = (1.0 - y) ** BETA * p ** ALPHA * torch.log1p(-p)
+    total = torch.where(pos, pos_term, neg_term).sum()
+    return -total / pos.sum().clamp_min(1).to(p.dtype)
+
+
+def relation_log_probs(desc: torch.Tensor, tau: float = TAU) -> torch.Tensor:
+    """B x D x h x w normalised descriptors -> B x N x N row-wise log softmax(S / tau)."""
+    flat = desc.flatten(2)                          # B x D x N
+    sim = torch.einsum("bdi,bdj->bij", flat, flat)
+    return torch.log_softmax(sim / tau, dim=-1)
+
+
+def relational_kl(student: torch.Tensor, teacher: torch.Tensor, tau: float = TAU) -> torch.Tensor:
+    """Mean over rows and batch of KL(softmax(S_t/tau) || softmax(S_s/tau))."""
+    if student.shape[0] != teacher.shape[0] or student.shape[2:] != teacher.shape[2:]:
+        raise ValueError(f"descriptor grids differ: student {tuple(student.shape)}, teacher {tuple(teacher.shape)}")
+    log_q = relation_log_probs(student, tau)
+    log_p = relation_log_probs(teacher, tau)
+    kl = (log_p.exp() * (log_p - log_q)).sum(-1)    # B x N
+    return kl.mean()
+
+
+class UncertaintyWeights(nn.Module):
+    """Kendall et al.: sum_i exp(-s_i) L_i + s_i with learned log-variances s_i."""
+
+    def __init__(self, n: int = 2):
+        super().__init__()
+        self.log_vars = nn.Parameter(torch.zeros(n))
+
+    def forward(self, *losses: torch.Tensor) -> torch.Tensor:
+        stacked = torch.stack(list(losses))
+        return (torch.exp(-self.log_vars) * stacked + self.log_vars).sum()
+
+
+class AdaptiveThreshold:
+    """EMA of the top-pixel mean level over frames (eval.keypoints' integer definition)."""
+
+    def __init__(self, level: int | None = None):
+        self.level = level
+
+    def update(self, heatmap: np.ndarray) -> int:
+        """Feed one H x W probability map; returns the new EMA level."""
+        self.level = ema_update(self.level, top_pixel_mean(fixed_point_scores(heatmap).levels))
+        return self.level
+
+    def update_batch(self, heatmaps: torch.Tensor) -> int | None:
+        for h in heatmaps.detach().reshape(-1, *heatmaps.shape[-2:]).cpu().numpy():
+            self.update(h)
+        return self.level
+
+    @property
+    def threshold(self) -> float | None:
+        """The EMA as a probability (level * 2^-16), None before any frame."""
+        if self.level is None:
+            return None
+        return float(fixed_point_scores(np.zeros((1, 1))).scale * self.level)

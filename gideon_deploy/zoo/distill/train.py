@@ -1,0 +1,253 @@
+"""The distillation loop: seeded batches, AdamW, clipping, ReduceLROnPlateau, checkpoints, ONNX export.
+
+- Photos: every image file of the given folders, sorted by path; every 10th
+  (index % 10 == 9) is held out as the validation split (at least one).
+- Samples: ``augs`` augmented samples per training photo and 2 per validation
+  photo (augment.augmented_sample, generator ``default_rng([seed, i, j])``, i the
+  photo's index in the sorted list); the teacher's targets are computed once
+  for each and cached (teacher.build_targets).
+- Step s draws its batch with ``default_rng([seed, 1, s])``: ``batch`` samples
+  uniformly with replacement, each with a random grid-aligned square crop
+  (``crop`` pixels, default 128) and one of the 8 symmetries of the square
+  (augment.random_transform), applied to image and targets alike. Because the
+  batch depends only on (seed, step), a resumed run draws the same batches.
+- Loss: uncertainty-weighted focal + relational KL (losses.py); AdamW (lr 1e-3,
+  weight decay 1e-4; none on the two log-variances), gradient norm clipped at
+  5.0 (student and weights together). Every ``val_every`` steps (one "epoch" of
+  the scheduler) the plain sum of the two losses on the validation samples at
+  full size, in eval mode, drives ReduceLROnPlateau (factor 0.5, patience 5),
+  and a checkpoint is written (``checkpoint.pt`` in the checkpoint folder,
+  atomically) if a folder was given. A run started with an existing checkpoint
+  of the same configuration resumes from it (``steps`` may be raised).
+- The adaptive threshold: losses.AdaptiveThreshold over every training image's
+  student heatmap; exported as metadata ``adaptive_threshold``.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ...errors import BadInputError
+from ...eval.datasets import list_images, read_image
+from .augment import augmented_sample, random_transform
+from .teacher import Teacher, build_targets, cache_key
+
+VAL_EVERY_N = 10
+VAL_AUGS = 2
+CHECKPOINT = "checkpoint.pt"
+
+
+@dataclass
+class DistillConfig:
+    steps: int = 3000
+    batch: int = 8
+    seed: int = 0
+    crop: int | None = 128
+    augs: int = 16
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    clip: float = 5.0
+    val_every: int = 50
+    patience: int = 5
+    factor: float = 0.5
+    threads: int = 2
+    student: dict[str, Any] = field(default_factory=dict)
+
+
+def split_photos(dirs: list[str | Path]) -> tuple[list[Path], list[int], list[int]]:
+    photos = sorted({p.resolve() for d in dirs for p in list_images(d)})
+    if len(photos) < 2:
+        raise BadInputError(f"--images {', '.join(map(str, dirs))}: need at least 2 photos (one is held out)")
+    val = [i for i in range(len(photos)) if i % VAL_EVERY_N == VAL_EVERY_N - 1] or [len(photos) - 1]
+    train = [i for i in range(len(photos)) if i not in val]
+    return photos, train, val
+
+
+def make_pool(teacher: Teacher, photos: list[Path], idx: list[int], augs: int, seed: int, cache_dir: Path | None,
+              tag: str, progress=None) -> dict[str, np.ndarray]:
+    pairs = [(i, j) for i in idx for j in range(augs)]
+    loaded: dict[int, np.ndarray] = {}
+
+    def sample(k: int) -> np.ndarray:
+        i, j = pairs[k]
+        if i not in loaded:
+            loaded.clear()
+            loaded[i] = read_image(photos[i])
+        return augmented_sample(loaded[i], np.random.default_rng([seed, i, j]), teacher.size)
+
+    key = cache_key(teacher.path, [photos[i] for i in idx], {"augs": augs, "seed": seed, "tag": tag,
+                                                            "size": list(teacher.size)})
+    cache = None if cache_dir is None else cache_dir / f"targets-{tag}-{key}.npz"
+    return build_targets(teacher, sample, len(pairs), cache, progress)
+
+
+def draw_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None):
+    import torch
+
+    size = pool["images"].shape[1:]
+    imgs, kps, descs = [], [], []
+    for _ in range(batch):
+        k = int(rng.integers(0, len(pool["images"])))
+        t = random_transform(rng, size, crop)
+        imgs.append(t.apply(pool["images"][k]))
+        kps.append(t.apply(pool["keypoints"][k]))
+        descs.append(t.apply(pool["descriptors"][k], cell=8))
+    x = torch.from_numpy(np.stack(imgs)[:, None].astype(np.float32) / np.float32(255.0))
+    return x, torch.from_numpy(np.stack(kps).astype(np.float32)), torch.from_numpy(np.stack(descs).astype(np.float32))
+
+
+def batch_losses(model, x, kp, tdesc):
+    from ..gideon import heatmap_from_logits
+    from .losses import focal_loss, relational_kl
+
+    out = model.forward_train(x)
+    heat = heatmap_from_logits(out.logits)
+    return focal_loss(heat, kp), relational_kl(out.descriptors, tdesc), heat
+
+
+def validate(model, pool: dict[str, np.ndarray], chunk: int = 4) -> tuple[float, float]:
+    import torch
+
+    was = model.training
+    model.eval()
+    det = desc = 0.0
+    n = len(pool["images"])
+    with torch.no_grad():
+        for s in range(0, n, chunk):
+            x = torch.from_numpy(pool["images"][s:s + chunk, None].astype(np.float32) / np.float32(255.0))
+            kp = torch.from_numpy(pool["keypoints"][s:s + chunk].astype(np.float32))
+            td = torch.from_numpy(pool["descriptors"][s:s + chunk].astype(np.float32))
+            ld, lr, _ = batch_losses(model, x, kp, td)
+            det += float(ld) * len(x)
+            desc += float(lr) * len(x)
+    model.train(was)
+    return det / n, desc / n
+
+
+class Trainer:
+    """Student, loss weights, optimizer, scheduler and the EMA threshold; checkpointable."""
+
+    def __init__(self, cfg: DistillConfig):
+        import torch
+
+        from .. import build
+        from .losses import AdaptiveThreshold, UncertaintyWeights
+
+        self.cfg = cfg
+        self.model = build("gideon", **cfg.student)
+        self.model.train()
+        self.weights = UncertaintyWeights(2)
+        self.opt = torch.optim.AdamW([
+            {"params": list(self.model.parameters()), "weight_decay": cfg.weight_decay},
+            {"params": list(self.weights.parameters()), "weight_decay": 0.0}], lr=cfg.lr)
+        self.sched = torch.optim.lr_scheduler.ReduceLROnPlateau(self.opt, mode="min", factor=cfg.factor,
+                                                                patience=cfg.patience)
+        self.ema = AdaptiveThreshold()
+        self.step = 0
+        self.history: list[dict] = []
+
+    def train_step(self, pool, rng) -> dict:
+        import torch
+
+        x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
+        ld, lr, heat = batch_losses(self.model, x, kp, td)
+        loss = self.weights(ld, lr)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        params = list(self.model.parameters()) + list(self.weights.parameters())
+        torch.nn.utils.clip_grad_norm_(params, self.cfg.clip)
+        self.opt.step()
+        self.ema.update_batch(heat)
+        self.step += 1
+        return {"loss": float(loss.detach()), "det": float(ld.detach()), "desc": float(lr.detach())}
+
+    def state(self, key: str) -> dict:
+        return {"key": key, "step": self.step, "model": self.model.state_dict(),
+                "weights": self.weights.state_dict(), "opt": self.opt.state_dict(),
+                "sched": self.sched.state_dict(), "ema": self.ema.level, "history": self.history}
+
+    def load(self, state: dict) -> None:
+        self.model.load_state_dict(state["model"])
+        self.weights.load_state_dict(state["weights"])
+        self.opt.load_state_dict(state["opt"])
+        self.sched.load_state_dict(state["sched"])
+        self.ema.level = state["ema"]
+        self.step = int(state["step"])
+        self.history = list(state["history"])
+
+
+def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
+    d = asdict(cfg)
+    d.pop("steps")
+    d.pop("threads")
+    d["teacher"] = teacher.name
+    d["photos"] = [p.name for p in photos]
+    return json.dumps(d, sort_keys=True)
+
+
+def save_checkpoint(folder: Path, state: dict) -> None:
+    import torch
+
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / (CHECKPOINT + ".tmp")
+    torch.save(state, tmp)
+    tmp.replace(folder / CHECKPOINT)
+
+
+def load_checkpoint(folder: Path | None, key: str) -> dict | None:
+    import torch
+
+    path = None if folder is None else folder / CHECKPOINT
+    if path is None or not path.is_file():
+        return None
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if state.get("key") != key:
+        raise BadInputError(f"--checkpoint {folder}: {CHECKPOINT} is from another configuration "
+                            "(teacher, photos, student options, seed, batch or crop); use another folder")
+    return state
+
+
+Progress = Callable[[str, int, int, dict], None]
+
+
+def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig, checkpoint: Path | None,
+                 progress: Progress | None = None) -> tuple[Trainer, dict]:
+    """Train (or resume) to cfg.steps; returns the trainer and a summary."""
+    import torch
+
+    torch.set_num_threads(max(1, cfg.threads))
+    photos, train_idx, val_idx = split_photos(images)
+    cb = (lambda what: (lambda i, n: progress(what, i, n, {}))) if progress else (lambda what: None)
+    pool = make_pool(teacher, photos, train_idx, cfg.augs, cfg.seed, checkpoint, "train", cb("teacher targets"))
+    val = make_pool(teacher, photos, val_idx, VAL_AUGS, cfg.seed, checkpoint, "val", cb("teacher targets (val)"))
+    trainer = Trainer(cfg)
+    key = config_key(cfg, teacher.path, photos)
+    state = load_checkpoint(checkpoint, key)
+    if state is not None:
+        trainer.load(state)
+    start, t0 = trainer.step, time.perf_counter()
+    last: dict = {}
+    while trainer.step < cfg.steps:
+        last = trainer.train_step(pool, np.random.default_rng([cfg.seed, 1, trainer.step]))
+        if trainer.step % cfg.val_every == 0 or trainer.step == cfg.steps:
+            vd, vr = validate(trainer.model, val)
+            trainer.sched.step(vd + vr)
+            trainer.history.append({"step": trainer.step, "val_det": vd, "val_desc": vr, "val": vd + vr,
+                                    "lr": trainer.opt.param_groups[0]["lr"], **last})
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, trainer.state(key))
+        if progress:
+            progress("training", trainer.step, cfg.steps, last)
+    trainer.model.eval()
+    summary = {"photos": len(photos), "train_photos": len(train_idx), "val_photos": len(val_idx),
+               "train_samples": int(len(pool["images"])), "val_samples": int(len(val["images"])),
+               "steps": trainer.step, "steps_this_run": trainer.step - start,
+               "seconds_this_run": round(time.perf_counter() - t0, 1),
+               "teacher_keypoints_per_sample": float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean()),
+               "history": trainer.history, "adaptive_threshold": trainer.ema.threshold}
+    return trainer, summary

@@ -1,0 +1,70 @@
+"""Augmentation: determinism for a seed, shapes, and transforms that keep image and targets aligned."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gideon_deploy.errors import BadInputError
+from gideon_deploy.eval.datasets import read_image
+from gideon_deploy.zoo.distill.augment import Transform, augmented_sample, random_transform, square_base
+from gideon_deploy.zoo.distill.teacher import pool_descriptors
+
+from tests.conftest import IMAGES
+
+
+@pytest.fixture(scope="module")
+def photo():
+    return read_image(IMAGES / "calib" / "brick.png")
+
+
+def test_augmented_sample_is_deterministic_for_a_seed(photo):
+    a = augmented_sample(photo, np.random.default_rng([0, 3, 1]), (192, 256))
+    b = augmented_sample(photo, np.random.default_rng([0, 3, 1]), (192, 256))
+    c = augmented_sample(photo, np.random.default_rng([0, 3, 2]), (192, 256))
+    assert a.shape == (192, 256) and a.dtype == np.uint8
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_square_base_keeps_aspect_and_centre():
+    img = np.zeros((300, 600), np.uint8)
+    img[:, 150:450] = 200                      # the central square
+    g = square_base(img)
+    assert g.shape == (256, 256) and g.min() == 200
+
+
+def test_random_transform_is_deterministic_and_grid_aligned():
+    t1 = random_transform(np.random.default_rng(5), (192, 256), 128)
+    t2 = random_transform(np.random.default_rng(5), (192, 256), 128)
+    assert t1 == t2 and t1.y % 8 == 0 and t1.x % 8 == 0
+    full = random_transform(np.random.default_rng(1), (192, 256), None)
+    assert full.rot in (0, 2) and (full.h, full.w) == (192, 256)
+    with pytest.raises(BadInputError, match="--crop"):
+        random_transform(np.random.default_rng(0), (192, 256), 100)
+
+
+@pytest.mark.parametrize("rot", [0, 1, 2, 3])
+@pytest.mark.parametrize("flip", [False, True])
+def test_transform_moves_image_cells_and_descriptor_grid_together(rot, flip):
+    grid = np.arange(24 * 32, dtype=np.int64).reshape(24, 32)
+    image = np.kron(grid, np.ones((8, 8), np.int64))       # every 8x8 cell holds its grid index
+    t = Transform(16, 40, 128, 128, rot, flip)
+    out_img, out_grid = t.apply(image), t.apply(grid[None], cell=8)[0]
+    assert out_img.shape == (128, 128) and out_grid.shape == (16, 16)
+    assert np.array_equal(out_img[::8, ::8], out_grid)
+    assert np.array_equal(out_img[7::8, 7::8], out_grid)
+
+
+def test_pool_descriptors_mean_pools_and_normalises():
+    d = np.zeros((2, 16, 16))
+    d[0, :8, :8] = 3.0
+    d[1, :8, 8:] = 2.0
+    d[0, 8:, :] = 1.0
+    d[1, 8:, :4] = 1.0                               # half of the block
+    p = pool_descriptors(d, 1)
+    assert p.shape == (2, 2, 2)
+    assert np.allclose(p[:, 0, 0], [1, 0]) and np.allclose(p[:, 0, 1], [0, 1])
+    assert np.allclose(p[:, 1, 0], np.array([1.0, 0.5]) / np.sqrt(1.25))
+    assert np.allclose(p[:, 1, 1], [1, 0])
+    assert np.allclose(pool_descriptors(d[:, ::8, ::8] + 1, 8), (d[:, ::8, ::8] + 1) / np.linalg.norm(
+        d[:, ::8, ::8] + 1, axis=0))

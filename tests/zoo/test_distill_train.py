@@ -1,0 +1,109 @@
+"""Teacher targets on a real teacher, a tiny end-to-end distillation, resume, the CLI and --pretrained."""
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import onnx
+import pytest
+from click.testing import CliRunner
+
+from gideon_deploy.cli import main
+from gideon_deploy.errors import EXIT_BAD_INPUT, EXIT_OK, BadInputError
+from gideon_deploy.eval.datasets import read_image
+from tests.conftest import IMAGES, MODELS
+
+torch = pytest.importorskip("torch")
+
+from gideon_deploy.zoo.distill import DistillConfig, distill, export_pretrained, pretrained_path  # noqa: E402
+from gideon_deploy.zoo.distill.augment import augmented_sample  # noqa: E402
+from gideon_deploy.zoo.distill.teacher import Teacher  # noqa: E402
+from gideon_deploy.zoo.distill.train import Trainer, make_pool, validate  # noqa: E402
+
+pytestmark = pytest.mark.torch
+TEACHER = MODELS / "alike-t_192x256.onnx"
+TINY = {"blocks": "conv", "channels": 16}
+
+
+@pytest.fixture(scope="module")
+def photos(tmp_path_factory):
+    d = tmp_path_factory.mktemp("photos")
+    for name in ("brick.png", "camera.png", "coins.png"):
+        shutil.copy(IMAGES / "calib" / name, d / name)
+    return d
+
+
+def test_teacher_targets_are_nms_keypoints_and_unit_grid_descriptors():
+    t = Teacher(TEACHER)
+    img = augmented_sample(read_image(IMAGES / "calib" / "brick.png"), np.random.default_rng(0), (192, 256))
+    kp, desc = t.targets(img)
+    assert t.family == "alike"
+    assert kp.shape == (192, 256) and set(np.unique(kp)) <= {0, 1} and kp.sum() > 20
+    ys, xs = np.nonzero(kp)
+    d = np.maximum(np.abs(ys[:, None] - ys[None]), np.abs(xs[:, None] - xs[None]))
+    np.fill_diagonal(d, 99)
+    assert d.min() > 4                                    # NMS radius 4
+    assert desc.shape == (64, 24, 32) and desc.dtype == np.float16
+    assert np.allclose(np.linalg.norm(desc.astype(np.float32), axis=0), 1.0, atol=2e-3)
+    with pytest.raises(BadInputError, match="teacher"):
+        t.targets(img[:96])
+
+
+def test_tiny_distillation_lowers_the_loss(photos, tmp_path):
+    t = Teacher(TEACHER)
+    cfg = DistillConfig(steps=12, batch=2, crop=64, augs=1, student=dict(TINY))
+    pool = make_pool(t, sorted(photos.iterdir()), [0, 1], 1, 0, tmp_path, "train")
+    trainer = Trainer(cfg)
+    before = sum(validate(trainer.model, pool))
+    for step in range(cfg.steps):
+        trainer.train_step(pool, np.random.default_rng([0, 1, step]))
+    after = sum(validate(trainer.model, pool))
+    assert after < 0.9 * before
+    assert trainer.ema.threshold is not None and 0 < trainer.ema.threshold < 1
+    assert list(tmp_path.glob("targets-train-*.npz"))            # cached once
+
+
+@pytest.mark.slow
+def test_distill_writes_onnx_with_threshold_and_resumes(photos, tmp_path):
+    out, ck = tmp_path / "s.onnx", tmp_path / "ck"
+    cfg = lambda n: DistillConfig(steps=n, batch=2, crop=64, augs=1, val_every=2)  # noqa: E731
+    s1 = distill(TEACHER, [photos], out, student=TINY, config=cfg(2), checkpoint=ck)
+    assert s1["steps"] == 2 and (ck / "checkpoint.pt").is_file()
+    first = out.read_bytes()
+    s2 = distill(TEACHER, [photos], out, student=TINY, config=cfg(4), checkpoint=ck)
+    assert s2["steps"] == 4 and s2["steps_this_run"] == 2
+    meta = {p.key: p.value for p in onnx.load(out).metadata_props}
+    assert 0 < float(meta["adaptive_threshold"]) <= 1
+    assert meta["weights"] == "distilled from alike-t_192x256.onnx"
+    # the same seed from scratch reaches the same bytes as the resumed run
+    again = tmp_path / "again.onnx"
+    distill(TEACHER, [photos], again, student=TINY, config=cfg(4), checkpoint=tmp_path / "ck2")
+    assert again.read_bytes() == out.read_bytes() != first
+
+
+def test_cli_distill_bad_inputs(tmp_path):
+    r = CliRunner().invoke(main, ["zoo", "distill", "--teacher", str(tmp_path / "none.onnx"),
+                                  "--images", str(tmp_path), "-o", str(tmp_path / "o.onnx")])
+    assert r.exit_code == EXIT_BAD_INPUT and "none.onnx" in r.output
+    r = CliRunner().invoke(main, ["zoo", "distill", "--teacher", str(TEACHER), "--images", str(IMAGES / "calib"),
+                                  "--desc-dim", "7", "-o", str(tmp_path / "o.onnx")])
+    assert r.exit_code == EXIT_BAD_INPUT and "desc" in r.output
+
+
+def test_pretrained_refuses_other_options(tmp_path):
+    with pytest.raises(BadInputError, match="--desc-dim"):
+        export_pretrained(tmp_path / "p.onnx", desc_dim="16")
+    with pytest.raises(BadInputError, match="superpoint"):
+        export_pretrained(tmp_path / "p.onnx", "superpoint")
+
+
+def test_cli_export_pretrained(tmp_path):
+    out = tmp_path / "p.onnx"
+    r = CliRunner().invoke(main, ["zoo", "export", "gideon", "--pretrained", "-o", str(out)])
+    if not pretrained_path().is_file():
+        assert r.exit_code == EXIT_BAD_INPUT and "not trained yet" in r.output
+        return
+    assert r.exit_code == EXIT_OK, r.output
+    assert out.read_bytes() == pretrained_path().read_bytes()
+    meta = {p.key: p.value for p in onnx.load(out).metadata_props}
+    assert meta["weights"].startswith("distilled from") and float(meta["adaptive_threshold"]) > 0
