@@ -81,16 +81,3 @@ def superpoint_like(h: int = 192, w: int = 256) -> Graph:
     da = b.conv(x, 256, "da"); db = b.conv(da, 256, "db", k=1)
     return b.graph([pb, db])
 
-
-def prune_to(graph: Graph, outputs) -> Graph:
-    """The sub-graph computing only ``outputs`` (ops nobody needs are dropped)."""
-    need = set(outputs)
-    keep = []
-    for op in reversed(graph.ops):
-        if any(o in need for o in op.outputs):
-            keep.append(op)
-            need.update(n for n in op.inputs if n)
-    keep.reverse()
-    used = {n for op in keep for n in (*op.inputs, *op.outputs) if n} | set(graph.inputs)
-    return graph.replace(ops=keep, outputs=tuple(outputs),
-                         tensors={k: v for k, v in graph.tensors.items() if k in used})
