@@ -7,20 +7,27 @@ Commands call these functions; each stage's own module holds the work.
 """
 from __future__ import annotations
 
-from dataclasses import replace
+import json
+import os
+import pickle
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Callable, Mapping
 
 from .cost import estimate as estimate_cost
 from .cost.coeffs import coefficients_from, load_fixed
 from .cost.fit import FitReport, Row, read_rows, render_fit_toml, render_table, run_fit
 from .cost.model import EpochFeatures, epoch_features
+from .errors import BadInputError, BudgetExceededError
 from .ir import Graph
 from .paths import shared_dir
 from .plan.load import load_quantized
 from .plan.planner import plan_graph
 from .plan.types import Plan
-from .target import Target, load_target
+from .target import Target, format_size, load_target
 
 
 def load_int8(model: str | Path, input_shapes: Mapping[str, tuple[int, ...]] | None = None,
@@ -74,3 +81,242 @@ def latency_doc(table: str) -> str:
             "Columns: the fit on all rows; a fit with every third zoo model held back "
             "(rows marked held out are predicted by a fit that never saw them); and leave-one-out "
             "(each zoo model predicted by a fit on all the other rows).\n\n" + table)
+
+
+# --------------------------------------------------------------------------------------
+# compile: every stage in one go, written to a temporary folder and moved into place.
+# --------------------------------------------------------------------------------------
+
+STOP_POINTS = ("fold", "quantize", "plan", "estimate", "codegen")
+
+
+@dataclass
+class Build:
+    """What the compile stages hand each other (stage results beside the IR, not on it)."""
+
+    model: Path
+    out: Path                      # the temporary folder being written
+    target: Target
+    input_shapes: Mapping[str, tuple[int, ...]] | None = None
+    calibration: Path | None = None
+    samples: int | None = None
+    observer: str = "minmax"
+    tile: str = "auto"
+    profile: str | None = None
+    budgets: Mapping[str, float] = field(default_factory=dict)
+    dump_ir: Path | None = None
+    verify_on: str | None = None
+    log: Callable[[str], None] = print
+    graph: Graph | None = None
+    folded: Graph | None = None
+    qgraph: Graph | None = None
+    params: dict | None = None
+    quant_report: dict | None = None
+    plan: Plan | None = None
+    estimate: Any = None
+    generated: Any = None
+    verification: dict | None = None
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def _write(path: Path, text: str) -> None:
+    path.write_text(text)
+
+
+def _json(data: Any) -> str:
+    return json.dumps(data, indent=2, sort_keys=True) + "\n"
+
+
+def stage_load(b: Build) -> None:
+    from .frontend import load_model
+
+    b.graph = load_model(str(b.model), input_shapes=b.input_shapes or None)
+    if any(op.kind in ("QuantizeLinear", "DequantizeLinear") for op in b.graph.ops):
+        raise BadInputError(f"{b.model} is already quantized (QDQ); `compile` takes the float model")
+
+
+def stage_fold(b: Build) -> None:
+    from .frontend import export_onnx
+    from .quant.prefold import fold_for_int8
+
+    b.folded = fold_for_int8(b.graph)
+    if b.dump_ir is not None:
+        from .passes import run_passes
+
+        run_passes(b.graph, dump_dir=b.dump_ir)
+        _write(b.dump_ir / "zz_fold_for_int8.txt", b.folded.to_text())
+    (b.out / "model.folded.onnx").write_bytes(export_onnx(b.folded).SerializeToString())
+
+
+def stage_quantize(b: Build) -> None:
+    from .quant import default_calibration_source, export_qdq, quantize_model, report_json
+
+    source = b.calibration
+    if source is None:
+        source = default_calibration_source()
+        b.log(f"calibrating on the built-in real photos in {source} (pass --calib DIR for your own data)")
+    b.qgraph, b.params, report = quantize_model(b.folded, source, observer=b.observer, samples=b.samples,
+                                                quiet=True)
+    b.quant_report = {k: v for k, v in report.items() if k != "calibration_seconds"}
+    (b.out / "model.qdq.onnx").write_bytes(export_qdq(b.qgraph).SerializeToString())
+    _write(b.out / "quant_report.json", report_json(b.quant_report))
+    if b.dump_ir is not None:
+        _write(b.dump_ir / "zz_int8.txt", b.qgraph.to_text())
+
+
+def stage_plan(b: Build) -> None:
+    from .plan.budget import check_budgets
+    from .plan.report import plan_to_svg
+    from .plan.types import plan_to_json
+
+    b.plan = plan_graph(b.qgraph, b.target, tile=b.tile)
+    _write(b.out / "plan.json", _json(plan_to_json(b.plan)))
+    _write(b.out / "memory.svg", plan_to_svg(b.plan, b.target))
+    memory_limits = {k: v for k, v in b.budgets.items() if k in ("activations", "weights")}
+    if memory_limits:
+        verdict = check_budgets(b.plan, memory_limits)
+        if not verdict["ok"]:
+            raise BudgetExceededError("; ".join(verdict["violations"]))
+
+
+def stage_estimate(b: Build) -> None:
+    b.estimate = estimate_cost(b.qgraph, b.plan, b.target, b.profile)
+    _write(b.out / "estimate.json", _json(b.estimate.to_json()))
+    if "latency_ms" in b.budgets and b.estimate.latency_ms > b.budgets["latency_ms"]:
+        raise BudgetExceededError(f"over budget: latency {b.estimate.latency_ms:.3f} ms > limit "
+                                  f"{b.budgets['latency_ms']:.3f} ms")
+
+
+def stage_codegen(b: Build) -> None:
+    from .codegen.compile import SPEC_FILE
+    from .codegen.emit import generate
+    from .codegen.firmware import write_firmware
+    from .codegen.handoff import write_handoff
+
+    cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
+    b.generated = generate(b.qgraph, b.params, b.plan, b.target, b.out, cost)
+    write_firmware(b.out, b.qgraph, b.plan, b.target, b.generated)
+    write_handoff(b.out, b.qgraph, b.plan, b.target)
+    with open(b.out / SPEC_FILE, "wb") as f:
+        pickle.dump({"qgraph": b.qgraph, "params": b.params}, f, protocol=4)
+
+
+def stage_verify(b: Build) -> None:
+    from .codegen.verify import verify_build
+
+    if b.verify_on is None:
+        return
+    try:
+        report = verify_build(b.out, on=b.verify_on)
+    finally:
+        shutil.rmtree(b.out / "verify", ignore_errors=True)   # build products, not outputs
+    b.verification = {"on": b.verify_on, "identical": True, "inputs": report.to_json().get("inputs")}
+
+
+STAGES: list[tuple[str, Callable[[Build], None]]] = [
+    ("load", stage_load), ("fold", stage_fold), ("quantize", stage_quantize), ("plan", stage_plan),
+    ("estimate", stage_estimate), ("codegen", stage_codegen), ("verify", stage_verify),
+]
+
+
+def summary_of(b: Build) -> dict[str, Any]:
+    """The compile summary (summary.json and the printed table); no timings, so it is deterministic."""
+    s: dict[str, Any] = {"model": str(b.model.name), "target": b.target.name}
+    if b.plan is not None:
+        s["weights_bytes"] = b.plan.weights_bytes
+        s["activations_peak_bytes"] = b.plan.activations_peak_bytes
+        s["pools"] = {n: {"used_bytes": u.used_bytes, "size_bytes": u.size_bytes,
+                          "activations_bytes": u.activations_bytes, "weights_bytes": u.weights_bytes}
+                      for n, u in sorted(b.plan.pools.items()) if u.used_bytes}
+        s["tiled"] = b.plan.tiled
+        s["spilled_bytes"] = b.plan.spilled_bytes
+    if b.estimate is not None:
+        s.update(latency_ms=round(b.estimate.latency_ms, 4), fps=round(b.estimate.fps, 2),
+                 energy_mj=round(b.estimate.energy_mj, 4), profile=b.estimate.profile)
+    if b.quant_report is not None:
+        outs = {n: o.get("sqnr_db") for n, o in b.quant_report.get("outputs", {}).items()}
+        finite = [v for v in outs.values() if v is not None]
+        s["outputs_sqnr_db"] = outs
+        s["worst_sqnr_db"] = min(finite) if finite else None
+    s["verification"] = b.verification or {"identical": None, "note": "not run (pass --verify)"}
+    return s
+
+
+def format_summary(s: Mapping[str, Any]) -> str:
+    rows = [("model", s["model"]), ("target", s["target"])]
+    if "weights_bytes" in s:
+        rows.append(("weights", format_size(s["weights_bytes"])))
+        rows.append(("activations peak", format_size(s["activations_peak_bytes"])
+                     + (" (tiled)" if s["tiled"] else "")
+                     + (f", {format_size(s['spilled_bytes'])} SPILLED to PSRAM" if s["spilled_bytes"] else "")))
+        for name, u in s["pools"].items():
+            rows.append((f"  pool {name}", f"{format_size(u['used_bytes'])} of {format_size(u['size_bytes'])}"))
+    if "latency_ms" in s:
+        rows.append(("latency", f"{s['latency_ms']:.3f} ms ({s['fps']:.1f} fps, {s['profile']})"))
+        rows.append(("energy", f"{s['energy_mj']:.3f} mJ per inference"))
+    if s.get("worst_sqnr_db") is not None:
+        rows.append(("worst output SQNR", f"{s['worst_sqnr_db']:.1f} dB"))
+    v = s["verification"]
+    rows.append(("verification", "bit-exact on " + v["on"] if v.get("identical") else v.get("note", "-")))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows) + "\n"
+
+
+def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "stm32n6", *,
+                  input_shapes: Mapping[str, tuple[int, ...]] | None = None,
+                  calibration: str | Path | None = None, samples: int | None = None,
+                  observer: str = "minmax", tile: str = "auto", profile: str | None = None,
+                  budgets: Mapping[str, float] | None = None, verify_on: str | None = None,
+                  stop_after: str | None = None, dump_ir: str | Path | None = None,
+                  log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run the stages into a temporary folder beside ``out_dir``, then move it into place.
+
+    A failure at any stage (or an interrupt) leaves ``out_dir`` as it was: the
+    temporary folder is removed and a previous good build is never touched.
+    """
+    if stop_after is not None and stop_after not in STOP_POINTS:
+        raise BadInputError(f"--stop-after {stop_after!r}: choose one of {list(STOP_POINTS)}")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise BadInputError(f"output {out} exists and is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent.resolve()))
+    dump = Path(dump_ir) if dump_ir is not None else None
+    if dump is not None:
+        dump.mkdir(parents=True, exist_ok=True)
+    b = Build(model=Path(model), out=tmp, target=load_target(target) if not isinstance(target, Target) else target,
+              input_shapes=input_shapes, calibration=Path(calibration) if calibration else None,
+              samples=samples, observer=observer, tile=tile, profile=profile, budgets=dict(budgets or {}),
+              dump_ir=dump, verify_on=verify_on, log=log)
+    try:
+        for name, stage in STAGES:
+            t0 = time.perf_counter()
+            stage(b)
+            b.seconds[name] = round(time.perf_counter() - t0, 3)
+            if name == stop_after:
+                break
+        summary = summary_of(b)
+        _write(tmp / "summary.json", _json(summary))
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    summary = dict(summary, seconds=b.seconds, build=str(out))
+    return summary
+
+
+def _replace_dir(new: Path, final: Path) -> None:
+    """Move ``new`` to ``final``; an existing ``final`` is removed only once ``new`` is in place."""
+    os.chmod(new, 0o755)
+    if not final.exists():
+        os.replace(new, final)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
+    os.rmdir(old)
+    os.replace(final, old)
+    try:
+        os.replace(new, final)
+    except BaseException:
+        os.replace(old, final)
+        raise
+    shutil.rmtree(old, ignore_errors=True)

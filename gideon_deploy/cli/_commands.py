@@ -13,6 +13,7 @@ MODULES = [
     "inspect",
     "run",
     "quantize",
+    "compile",
     "codegen",
     "estimate",
     "report",
