@@ -27,6 +27,11 @@ The scheme (what the STM32N6 NPU accepts, ../shared/design/ARCHITECTURE.md):
   any tensor by default (better resolution: a score map rarely reaches 1).
   ``fixed_nonlinear=True`` gives TFLite's fixed choices instead: scale 1/256,
   zp -128 for Sigmoid, HardSigmoid and Softmax; scale 1/128, zp 0 for Tanh and L2Norm.
+- a Sigmoid's input range is cut to where the int8 output still changes
+  (``clip_saturation``): with output step s_out from 0, x below
+  logit(s_out/2) all give output 0 and x above logit(hi_out - s_out/2) the top,
+  so ALIKE's score logit, calibrated on [-22, 9.6], gets about [-6.2, 9.6]
+  and a 2.5x finer grid (only when the Sigmoid is the group's only reader).
 - no bias correction (not implemented).
 """
 from __future__ import annotations
@@ -131,7 +136,8 @@ def _clamped_range(op: Op | None, rng: tuple[float, float]) -> tuple[float, floa
 
 
 def choose_activation_quant(graph: Graph, ranges: Mapping[str, tuple[float, float]],
-                            fixed_nonlinear: bool = False) -> dict[str, QuantInfo]:
+                            fixed_nonlinear: bool = False, share_concat: bool = True,
+                            clip_saturation: bool = True) -> dict[str, QuantInfo]:
     """QuantInfo for every float activation, with pass-through and Concat groups."""
     producers = graph.producers()
     names = [t.name for t in graph.activations() if t.dtype in FLOAT]
@@ -148,7 +154,7 @@ def choose_activation_quant(graph: Graph, ranges: Mapping[str, tuple[float, floa
             for o in outs:
                 groups.union(data_in[0], o)
                 derived.add(o)
-        elif op.kind == "Concat" and outs:
+        elif op.kind == "Concat" and outs and share_concat:
             for n in data_in:
                 groups.union(outs[0], n)
             derived.add(outs[0])
@@ -163,6 +169,8 @@ def choose_activation_quant(graph: Graph, ranges: Mapping[str, tuple[float, floa
         if root in span:
             lo, hi = min(lo, span[root][0]), max(hi, span[root][1])
         span[root] = (lo, hi)
+    if clip_saturation:
+        _clip_to_sigmoid_saturation(graph, groups, span, names)
     for n in names:
         root = groups.find(n)
         op = producers.get(n)
@@ -177,6 +185,41 @@ def choose_activation_quant(graph: Graph, ranges: Mapping[str, tuple[float, floa
         else:
             result[n] = activation_quant(*span[root])
     return result
+
+
+def _clip_to_sigmoid_saturation(graph: Graph, groups: _Groups, span: dict, names: list[str]) -> None:
+    """Narrow a Sigmoid input's group to where the int8 Sigmoid output still changes.
+
+    With output grid step s_out starting at 0, every x < logit(s_out / 2) rounds to
+    the output's 0, and every x > logit(hi_out - s_out / 2) to its top value; values
+    beyond carry no information at the output. Only when every reader of the
+    group is inside it or a Sigmoid, and no member is a graph output.
+    """
+    consumers = graph.consumer_map()
+    members: dict[str, list[str]] = {}
+    for n in names:
+        members.setdefault(groups.find(n), []).append(n)
+    for op in graph.ops:
+        if op.kind != "Sigmoid" or not _is_activation(graph, op.inputs[0]):
+            continue
+        root = groups.find(op.inputs[0])
+        group = set(members.get(root, []))
+        readers = [c for m in group for c in consumers.get(m, [])]
+        if any(m in graph.outputs for m in group) or any(
+                c.kind != "Sigmoid" and not set(c.outputs) <= group for c in readers):
+            continue
+        sig = [c for c in readers if c.kind == "Sigmoid"]
+        out_spans = [span[groups.find(c.outputs[0])] for c in sig]
+        if any(lo != 0.0 for lo, _ in out_spans):
+            continue  # an output grid that does not start at 0 (fixed or shared): leave it
+        step = min((hi - lo) / 255.0 for lo, hi in out_spans)
+        top = max(hi for _, hi in out_spans)
+        if step <= 0:
+            continue
+        x_lo = math.log((step / 2) / (1 - step / 2))
+        x_hi = math.log((top - step / 2) / (1 - top + step / 2)) if top - step / 2 < 1 else math.inf
+        lo, hi = span[root]
+        span[root] = (max(lo, min(x_lo, 0.0)), min(hi, max(x_hi, 0.0)))
 
 
 def _quantize_weighted(op: Op, graph: Graph, quants: dict[str, QuantInfo], out: dict[str, Tensor]) -> Op:
@@ -226,10 +269,11 @@ def _check_shared_weights(graph: Graph) -> None:
 
 
 def quantize_graph(graph: Graph, ranges: Mapping[str, tuple[float, float]],
-                   fixed_nonlinear: bool = False) -> Graph:
+                   fixed_nonlinear: bool = False, share_concat: bool = True,
+                   clip_saturation: bool = True) -> Graph:
     """The quantized graph: same ops, int8 activations, int8/int32 constants with QuantInfo."""
     _check_shared_weights(graph)
-    quants = choose_activation_quant(graph, ranges, fixed_nonlinear)
+    quants = choose_activation_quant(graph, ranges, fixed_nonlinear, share_concat, clip_saturation)
     new: dict[str, Tensor] = {}
     ops = []
     for op in graph.ops:

@@ -136,3 +136,23 @@ def test_split_channel_slices_is_exact_in_float():
     a, b = run_float(g, x), run_float(split, x)
     for name in g.outputs:
         np.testing.assert_allclose(a[name], b[name], rtol=1e-5, atol=1e-6)
+
+
+def test_sigmoid_input_is_cut_to_saturation():
+    tensors = {"x": Tensor("x", (1, 4)), "l": Tensor("l", (1, 4)), "y": Tensor("y", (1, 4))}
+    g = Graph({**tensors, "l": Tensor("l", (1, 4))},
+              (Op("Transpose", "t", ("x",), ("l",), {"perm": [0, 1]}), Op("Sigmoid", "s", ("l",), ("y",))),
+              ("x",), ("y",)).verify()
+    ranges = {"x": (-20.0, 10.0), "l": (-20.0, 10.0), "y": (0.0, 1.0)}
+    q = quantize_graph(g, ranges)
+    lo = float(q.tensor("l").quant.scale) * (-128 - int(q.tensor("l").quant.zero_point))
+    step = 1.0 / 255
+    assert math.isclose(lo, math.log((step / 2) / (1 - step / 2)), abs_tol=0.05)  # about -6.24
+    hi = float(q.tensor("l").quant.scale) * (127 - int(q.tensor("l").quant.zero_point))
+    assert math.isclose(hi, 6.24, abs_tol=0.05)
+    assert q.tensor("x").quant is q.tensor("l").quant or float(q.tensor("x").quant.scale) == float(q.tensor("l").quant.scale)
+    off = quantize_graph(g, ranges, clip_saturation=False)
+    assert math.isclose(float(off.tensor("l").quant.scale), 30.0 / 255, rel_tol=1e-6)
+    # a group read by something else than the Sigmoid keeps its range
+    g2 = g.replace(outputs=("y", "l"))
+    assert math.isclose(float(quantize_graph(g2, ranges).tensor("l").quant.scale), 30.0 / 255, rel_tol=1e-6)
