@@ -51,17 +51,19 @@ def _flatten(data: Any, prefix: str = "") -> list[tuple[str, str]]:
 
 
 def _verification(summary: dict[str, Any] | None) -> str:
-    if not summary:
-        return '<span class="note">not run (no summary.json, or it has no verification result)</span>'
-    value = summary.get("verification", summary.get("verify"))
-    if value is None:
-        return '<span class="note">not run</span>'
-    text = "; ".join(f"{k} {v}" for k, v in _flatten(value)) if isinstance(value, (dict, list)) else str(value)
-    passed = value.get("passed", value.get("ok")) if isinstance(value, dict) else None
-    good = passed is True or str(value).lower() in ("pass", "passed", "ok", "bit-exact", "identical")
-    bad = passed is False or str(value).lower() in ("fail", "failed", "mismatch")
-    cls = "ok" if good else "bad" if bad else ""
-    return f'<span class="{cls}">{escape(text)}</span>' if cls else escape(text)
+    """summary.json's ``verification`` ({"identical": true/false/null, "on": ..., "note": ...})."""
+    value = (summary or {}).get("verification")
+    if not isinstance(value, dict):
+        return ('<span class="note">not run (no verification result in summary.json)</span>' if value is None
+                else escape(str(value)))
+    identical = value.get("identical")
+    where = f" on {value['on']}" if value.get("on") else ""
+    if identical is True:
+        return f'<span class="ok">bit-exact{escape(where)}</span> (C against the int8 interpreter)'
+    if identical is False:
+        detail = "; ".join(f"{k} {v}" for k, v in _flatten(value) if k not in ("identical", "on"))
+        return f'<span class="bad">MISMATCH{escape(where)}</span> {escape(detail)}'
+    return f'<span class="note">{escape(str(value.get("note", "not run")))}</span>'
 
 
 def _worst_sqnr(quant: dict[str, Any], key: str) -> str:

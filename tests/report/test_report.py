@@ -88,10 +88,14 @@ def test_memory_picture_is_plan_to_svg_of_the_rebuilt_plan(build):
 def test_summary_json_verification_is_shown(build, tmp_path):
     b = tmp_path / "b"
     shutil.copytree(build, b)
-    write_json(b / "summary.json", {"verification": {"passed": False, "mismatches": 3}, "ops": 12})
+    write_json(b / "summary.json", {"verification": {"identical": False, "on": "qemu", "first": "conv1"}, "ops": 12})
     page = write_report(b).read_text()
-    assert '<span class="bad">mismatches 3; passed False</span>' in page
+    assert '<span class="bad">MISMATCH on qemu</span> first conv1' in page
     assert "<td>ops</td><td>12</td>" in page
+    write_json(b / "summary.json", {"verification": {"identical": True, "on": "host", "inputs": None}})
+    assert '<span class="ok">bit-exact on host</span>' in write_report(b).read_text()
+    write_json(b / "summary.json", {"verification": {"identical": None, "note": "not run (pass --verify)"}})
+    assert "not run (pass --verify)" in write_report(b).read_text()
 
 
 @pytest.mark.parametrize("missing", ["plan.json", "estimate.json", "quant_report.json"])
@@ -121,3 +125,19 @@ def test_malformed_json_names_the_file(tmp_path):
 def test_not_a_directory(tmp_path):
     code, out = _run("report", str(tmp_path / "nope"))
     assert code == EXIT_BAD_INPUT and "nope is not a directory" in out
+
+
+@pytest.mark.slow
+def test_report_of_a_real_compile(tmp_path):
+    """`compile` then `report`: the page shows compile's own summary.json (verification not run)."""
+    out = tmp_path / "BUILD"
+    code, text = _run("compile", str(MODELS / "alike-t_192x256.onnx"), "-o", str(out), "--samples", "2")
+    assert code == 0, text
+    code, text = _run("report", str(out))
+    assert code == 0, text
+    page = (out / "report.html").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert "not run (pass --verify)" in page
+    assert f"<td>worst_sqnr_db</td><td>{summary['worst_sqnr_db']}</td>" in page
+    for s in SECTIONS:
+        assert f'<section id="{s}">' in page
