@@ -97,12 +97,12 @@ def split_channel_slices(graph: Graph) -> Graph:
             continue
         b = graph.const(op.inputs[2]) if len(op.inputs) > 2 and op.inputs[2] else None
         for reader, (start, end, drops) in zip(readers, cuts):
-            part = f"{op.name}[{start}:{end}]"
-            w_name = unique_name(tensors, f"{w.name}[{start}:{end}]")
+            part = f"{op.name}__ch{start}_{end}"
+            w_name = unique_name(tensors, f"{w.name}__ch{start}_{end}")
             tensors[w_name] = Tensor(w_name, (end - start,) + w.shape[1:], w.dtype, w.data[start:end].copy())
             inputs = [op.inputs[0], w_name]
             if b is not None:
-                b_name = unique_name(tensors, f"{op.inputs[2]}[{start}:{end}]")
+                b_name = unique_name(tensors, f"{op.inputs[2]}__ch{start}_{end}")
                 tensors[b_name] = Tensor(b_name, (end - start,), "float32", b[start:end].copy())
                 inputs.append(b_name)
             out = graph.tensor(reader.outputs[0])

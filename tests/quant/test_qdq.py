@@ -45,8 +45,8 @@ def test_export_is_valid_qdq_and_runs_in_onnxruntime(quantized):
                    and any(a.name == "axis" for a in n.attribute)]
     assert len(per_channel) >= 2 * 4  # weights and biases of the 4 convs
     inits = {i.name: i for i in model.graph.initializer}
-    assert inits["head_w[0:8]__q"].data_type == onnx.TensorProto.INT8
-    assert inits["head_b[0:8]__q"].data_type == onnx.TensorProto.INT32
+    assert inits["head_w__ch0_8__q"].data_type == onnx.TensorProto.INT8
+    assert inits["head_b__ch0_8__q"].data_type == onnx.TensorProto.INT32
     session = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
     feed = cal.inputs[0]
     got = dict(zip([o.name for o in session.get_outputs()], session.run(None, feed)))

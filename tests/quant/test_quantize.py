@@ -75,10 +75,10 @@ def test_small_model_contract():
         assert float(q.tensor(name).quant.scale) == float(cat.scale)
         assert int(q.tensor(name).quant.zero_point) == int(cat.zero_point)
     assert math.isclose(float(cat.scale), 8.0 / 255, rel_tol=1e-6)
-    w = q.tensor("head_w[0:8]")  # the head conv is split per channel slice (8 descriptor + 1 score)
+    w = q.tensor("head_w__ch0_8")  # the head conv is split per channel slice (8 descriptor + 1 score)
     assert w.dtype == "int8" and w.quant.axis == 0 and w.quant.scale.shape == (8,)
     assert np.abs(w.data).max() == 127
-    b = q.tensor("head_b[0:8]")
+    b = q.tensor("head_b__ch0_8")
     assert b.dtype == "int32"
     np.testing.assert_array_equal(b.quant.scale, cat.scale * w.quant.scale)
     derive_params(q)  # the integer parameters exist for every op
