@@ -84,6 +84,7 @@ def evaluate(model_path: str | Path, dataset: Dataset | str | Path, int8: Any = 
     """
     ds = _as_dataset(dataset)
     thr = parse_threshold(threshold)
+    _check_int8_source(int8)
     say = progress or (lambda _msg: None)
     model = OrtModel(model_path, input_shapes, heatmap_output, desc_output)
     result: dict = {"model": Path(model_path).name, "dataset": ds.name,
@@ -113,6 +114,14 @@ def evaluate(model_path: str | Path, dataset: Dataset | str | Path, int8: Any = 
         say("ORB (OpenCV)")
         result["orb"] = _row(run_detector(ds, model.size, OrbDetector()), details)
     return result
+
+
+def _check_int8_source(int8: Any) -> None:
+    if int8 is None or (isinstance(int8, tuple) and len(int8) == 2):
+        return
+    path = Path(int8)
+    if not (path.is_dir() or (path.is_file() and path.suffix.lower() == ".onnx")):
+        raise BadInputError(f"--int8 {int8}: expected a QDQ .onnx file or a folder of calibration images")
 
 
 def _is_dir(x: Any) -> bool:

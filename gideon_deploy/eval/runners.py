@@ -47,7 +47,11 @@ def model_input(session, input_shapes: dict | None = None) -> tuple[str, int, tu
         raise UnsupportedModelError(f"eval needs a model with one image input, this one has "
                                     f"{', '.join(i.name for i in inputs)}")
     inp = inputs[0]
-    shape = tuple((input_shapes or {}).get(inp.name, inp.shape))
+    given = (input_shapes or {}).get(inp.name)
+    if given is not None and any(isinstance(d, int) and d != g for d, g in zip(inp.shape, given)):
+        raise BadInputError(f"--input-shape {inp.name}={','.join(map(str, given))}: the model fixes "
+                            f"{inp.shape}; only its free dimensions can be set")
+    shape = tuple(given if given is not None else inp.shape)
     if len(shape) != 4 or not all(isinstance(d, int) and d > 0 for d in shape):
         raise UnsupportedModelError(f"input {inp.name!r} has shape {inp.shape}; give a fixed one with "
                                     f"--input-shape {inp.name}=1,C,H,W")

@@ -98,3 +98,29 @@ def test_prepare_input_channels():
 def test_box_suppress_greedy():
     xy = np.array([[10.0, 10.0], [13.0, 12.0], [20.0, 10.0], [14.4, 10.0], [30.0, 30.0]])
     assert box_suppress(xy).tolist() == [0, 2, 4]
+
+
+def _dynamic_model(path):
+    """A tiny image -> (scores, descriptors) model with free H and W."""
+    w = np.random.default_rng(0).normal(size=(8, 1, 3, 3)).astype(np.float32)
+    nodes = [helper.make_node("Conv", ["x", "w"], ["d"], pads=[1, 1, 1, 1]),
+             helper.make_node("Sigmoid", ["x"], ["scores"]),
+             helper.make_node("Identity", ["d"], ["descriptors"])]
+    g = helper.make_graph(nodes, "dyn", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 1, "H", "W"])],
+                          [helper.make_tensor_value_info("scores", TensorProto.FLOAT, None),
+                           helper.make_tensor_value_info("descriptors", TensorProto.FLOAT, None)],
+                          [onnx.numpy_helper.from_array(w, "w")])
+    onnx.save(helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)]), str(path))
+    return path
+
+
+def test_dynamic_input_needs_and_takes_input_shape(tmp_path):
+    from gideon_deploy.eval.runners import OrtModel
+
+    path = _dynamic_model(tmp_path / "dyn.onnx")
+    with pytest.raises(UnsupportedModelError, match="--input-shape x=1,C,H,W"):
+        OrtModel(path)
+    model = OrtModel(path, {"x": (1, 1, 48, 64)})
+    frame = model(RNG.integers(0, 256, size=(96, 128), dtype=np.uint8))
+    assert model.size == (48, 64) and model.layout.family == "alike"
+    assert frame.scores.levels.shape == (48, 64) and frame.descriptors.shape == (8, 48, 64)
