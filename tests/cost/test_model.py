@@ -124,3 +124,26 @@ def test_tool_version_factor():
     v4 = estimate_graph(g, COEFFS, OVERDRIVE, "x", tool_version="4.0.0")
     v2 = estimate_graph(g, COEFFS, OVERDRIVE, "x", tool_version="2.0.0")
     assert v2.latency_ms == pytest.approx(1.1 * v4.latency_ms)
+
+
+def test_pool_and_eltwise_epochs_by_hand():
+    tensors = {"a": Tensor("a", (1, 32, 64, 64)), "b": Tensor("b", (1, 32, 64, 64)),
+               "s": Tensor("s", (1, 32, 64, 64)), "p": Tensor("p", (1, 32, 32, 32))}
+    ops = (Op("Add", "add", ("a", "b"), ("s",)),
+           Op("MaxPool", "pool", ("s",), ("p",), {"kernel_shape": (2, 2), "strides": (2, 2)}))
+    g = Graph(tensors, ops, ("a", "b"), ("p",))
+    est = estimate_graph(g, COEFFS, OVERDRIVE, "x")
+    add, pool = est.layers
+    # Add: 131072 outputs at 2/cycle, but it reads 2 x 131072 inputs at 64/cycle -> 65536 cycles.
+    assert (add.op_class, add.cycles) == ("eltwise", 65536)
+    # The pool after an element-wise op starts its own epoch: 32768 outputs at 2/cycle.
+    assert (pool.op_class, pool.cycles) == ("pool", 16384)
+    assert est.latency_ms == pytest.approx((65.536 + 20.0 + 16.384 + 20.0) / 1000.0)
+
+
+def test_depthwise_uses_its_own_efficiency():
+    g = conv_graph(cin=64, cout=64, group=64, hw=32)
+    est = estimate_graph(g, COEFFS, OVERDRIVE, "x", view=MemoryView(flash_weights=frozenset()))
+    macs = 64 * 32 * 32 * 9
+    assert est.layers[0].macs == macs
+    assert est.layers[0].cycles == round(max(macs / (288 * 0.05), 64 * 32 * 32 / 1.0))
