@@ -87,7 +87,7 @@ def run_stages(model: str | Path, target_name: str = "stm32n6",
 def compile_model(model: str | Path, out_dir: str | Path, target_name: str = "stm32n6",
                   input_shapes: Mapping[str, tuple[int, ...]] | None = None,
                   calibration: str | Path | None = None, samples: int | None = 8,
-                  tile: str = "auto") -> dict[str, Any]:
+                  tile: str = "auto", size_report: bool = True) -> dict[str, Any]:
     """Everything ``gideon-deploy compile`` writes; returns a summary for printing."""
     from ..plan.types import plan_to_json
     from .emit import generate
@@ -104,9 +104,31 @@ def compile_model(model: str | Path, out_dir: str | Path, target_name: str = "st
         pickle.dump({"qgraph": stages.qgraph, "params": stages.params}, f, protocol=4)
     (out / "plan.json").write_text(json.dumps(plan_to_json(stages.plan), indent=2, sort_keys=True) + "\n")
     stages.seconds["generate"] = time.perf_counter() - t0
-    return {"build": str(out), "model": stages.qgraph.name, "ops": len(stages.qgraph.ops),
+    sizes = write_size_report(out, generated.arenas) if size_report else {}
+    return {"sizes": sizes, "build": str(out), "model": stages.qgraph.name, "ops": len(stages.qgraph.ops),
             "calls": generated.calls, "arenas": generated.arenas, "weights_bytes": generated.weights_bytes,
             "tiled": bool(stages.plan.segments), "handoff": handoff, "seconds": stages.seconds}
+
+
+def write_size_report(out: Path, arenas: Mapping[str, int]) -> dict[str, Any]:
+    """Build the STM32N6 stub, write BUILD/size_report.json (text/rodata/data/bss, arena check).
+
+    {} when arm-none-eabi-gcc is not installed (the build itself does not need it).
+    """
+    import shutil as _shutil
+
+    from . import build as B
+
+    if _shutil.which("arm-none-eabi-gcc") is None:
+        return {}
+    elf = B.build_stm32n6(out, out / "firmware" / "stm32n6" / "model.elf")
+    report = {"elf": str(elf.relative_to(out)), "sizes": B.size_report(elf),
+              "arena_problems": B.check_arenas(elf, arenas, 0), "arenas": dict(arenas)}
+    (out / "size_report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    if report["arena_problems"]:
+        from ..errors import InternalError
+        raise InternalError("; ".join(report["arena_problems"]))
+    return report
 
 
 def load_spec(build: Path) -> tuple[Graph, dict[str, Any]]:

@@ -12,6 +12,7 @@ to onnxruntime on the QDQ model is reported (it is not a pass/fail criterion).
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -163,9 +164,6 @@ def verify_build(build: str | Path, on: str = "host", inputs: str | Path | None 
             exe = B.build_qemu(build, work_root / "qemu_runner.elf", layers=layers)
             arenas = json.loads((build / "gd_build.json").read_text())["arenas"]
             report.arena_problems = B.check_arenas(exe, arenas, GUARD_BYTES)
-            n6 = B.build_stm32n6(build, work_root / "stm32n6_model.elf")
-            report.sizes = B.size_report(n6)
-            report.arena_problems += B.check_arenas(n6, arenas, 0)
         report.seconds[f"{platform}_build"] = round(time.perf_counter() - t0, 3)
         B.write_inputs(work, samples, layers)
         t0 = time.perf_counter()
@@ -179,6 +177,13 @@ def verify_build(build: str | Path, on: str = "host", inputs: str | Path | None 
                 raise VerificationMismatchError(f"{platform}, input 0: {problem}")
         compare_outputs(qgraph, refs, got, platform)
         report.keypoints[platform] = compare_keypoints(build, qgraph, refs, work, len(samples), platform)
+        if report.arena_problems:
+            raise VerificationMismatchError("; ".join(report.arena_problems))
+    if shutil.which("arm-none-eabi-gcc"):
+        arenas = json.loads((build / "gd_build.json").read_text())["arenas"]
+        n6 = B.build_stm32n6(build, work_root / "stm32n6_model.elf")
+        report.sizes = B.size_report(n6)
+        report.arena_problems += B.check_arenas(n6, arenas, 0)
         if report.arena_problems:
             raise VerificationMismatchError("; ".join(report.arena_problems))
     try:
@@ -198,7 +203,7 @@ def summarize(report: Report) -> Sequence[str]:
                      + ", ".join(f"{k} {v} points" for k, v in report.keypoints.items()))
     if report.sizes:
         lines.append("  STM32N6 stub (arm-none-eabi-size): " + ", ".join(f"{k} {v}" for k, v in report.sizes.items())
-                     + " bytes; arena symbols equal the plan in the QEMU and STM32N6 ELFs")
+                     + " bytes; arena symbols equal the plan")
     if report.ort:
         lines.append("  onnxruntime QDQ distance (output LSB, information): "
                      + ", ".join(f"{k} {v}" for k, v in sorted(report.ort.items())))

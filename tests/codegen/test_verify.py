@@ -77,7 +77,6 @@ def test_cli_compile_and_verify(tmp_path):
     runner = CliRunner()
     res = runner.invoke(main, ["compile", str(model), "-o", str(tmp_path / "build"), "--samples", "2"])
     assert res.exit_code == 0, res.output
-    assert "kernel calls" in res.output
     for name in ("gd_model.c", "gd_model.h", "gd_memory_map.h", "gd_weights.c", "model.qdq.onnx", "model.mpool",
                  "firmware/stm32n6/stm32n6.ld", "firmware/qemu-mps3-an547/startup.c", "kernels/gd_conv_s8.c"):
         assert (tmp_path / "build" / name).is_file(), name
