@@ -280,7 +280,7 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
     if out.exists() and not out.is_dir():
         raise BadInputError(f"output {out} exists and is not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent.resolve()))
+    tmp = Path(tempfile.mkdtemp(prefix=f"gideon-build-{out.name}-"))   # the system temp folder
     dump = Path(dump_ir) if dump_ir is not None else None
     if dump is not None:
         dump.mkdir(parents=True, exist_ok=True)
@@ -306,12 +306,23 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
 
 
 def _replace_dir(new: Path, final: Path) -> None:
-    """Move ``new`` to ``final``; an existing ``final`` is removed only once ``new`` is in place."""
+    """Move ``new`` to ``final``; an existing ``final`` is removed only once ``new`` is in place.
+
+    Both folders are renamed within the system temp folder when it shares a file
+    system with ``final`` (the usual case); otherwise ``new`` is first copied beside
+    ``final`` so that the last step is still a single rename.
+    """
     os.chmod(new, 0o755)
+    if os.stat(new).st_dev != os.stat(final.parent).st_dev:
+        staged = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+        os.rmdir(staged)
+        shutil.copytree(new, staged)
+        shutil.rmtree(new, ignore_errors=True)
+        new = staged
     if not final.exists():
         os.replace(new, final)
         return
-    old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
+    old = Path(tempfile.mkdtemp(prefix=f"gideon-old-{final.name}-", dir=new.parent))
     os.rmdir(old)
     os.replace(final, old)
     try:

@@ -5,6 +5,7 @@ import filecmp
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -60,7 +61,7 @@ def test_two_runs_give_byte_identical_builds(small_gideon, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("stage", [name for name, _ in pipeline.STAGES])
 def test_a_failure_at_any_stage_keeps_the_previous_build(small_gideon, tmp_path, monkeypatch, stage):
-    out = tmp_path / "build"
+    out = tmp_path / f"build_injected_{stage}"
     out.mkdir()
     (out / "previous.txt").write_text("a previous good build")
 
@@ -72,7 +73,9 @@ def test_a_failure_at_any_stage_keeps_the_previous_build(small_gideon, tmp_path,
     with pytest.raises(InternalError, match="injected"):
         pipeline.compile_model(small_gideon, out, samples=2, verify_on="host", log=lambda s: None)
     assert sorted(p.name for p in out.iterdir()) == ["previous.txt"]
-    assert [p.name for p in tmp_path.iterdir()] == ["build"], "the temporary folder was left behind"
+    assert [p.name for p in tmp_path.iterdir()] == [out.name], "something was written beside BUILD"
+    leftovers = list(Path(tempfile.gettempdir()).glob(f"gideon-build-{out.name}-*"))
+    assert not leftovers, "the temporary folder was left behind"
 
 
 def test_an_interrupt_leaves_no_build(small_gideon, tmp_path, monkeypatch):
