@@ -112,3 +112,19 @@ def test_dump_ir_writes_one_text_per_pass(small_gideon, tmp_path):
     texts = sorted(p.name for p in dump.iterdir())
     assert any("fold_batchnorm" in t for t in texts) and "zz_int8.txt" in texts
     assert "q(int8" in (dump / "zz_int8.txt").read_text()
+
+
+def test_compile_opens_no_network_connection_and_writes_nothing_in_cwd(small_gideon, tmp_path, monkeypatch):
+    import socket
+
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"compile tried to open a network connection: {args}")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket, "create_connection", refuse)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    pipeline.compile_model(small_gideon, tmp_path / "build", samples=2, log=lambda s: None)
+    assert list(cwd.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["build", "cwd"]
