@@ -13,10 +13,11 @@ reads the outputs in their integer form:
 
 ``load_int8(model, source)``: ``source`` is a QDQ ONNX file (imported with
 ``import_qdq``, integer params from ``derive_params``) or a folder of
-calibration images: the model is folded (``passes.fold_model``) and quantized
-with ``quant.quantize_model`` and its defaults (min/max observers), or, where
-that entry point is absent, ``quant.calibrate`` + ``quantize_graph`` +
-``derive_params``, the same steps.
+calibration images: the model is folded as the compile pipeline folds it
+(``quant.prefold.fold_for_int8``: ``passes.fold_model`` keeping a BatchNorm that
+follows a ReLU as an Affine) and quantized with ``quant.quantize_model`` and its
+defaults (min/max observers, every calibration image), or, where that entry
+point is absent, ``quant.calibrate`` + ``quantize_graph`` + ``derive_params``.
 """
 from __future__ import annotations
 
@@ -120,11 +121,11 @@ def load_int8(model: str | Path, source: str | Path, input_shapes: dict | None =
     if not source.is_dir():
         raise BadInputError(f"--int8 {source}: expected a QDQ .onnx file or a folder of calibration images")
     from .. import quant
-    from ..passes import fold_model
 
-    folded = fold_model(load_model(str(model), input_shapes=input_shapes or None))
+    folded = _fold(load_model(str(model), input_shapes=input_shapes or None))
     if hasattr(quant, "quantize_model"):
-        qgraph, params, _report = quant.quantize_model(folded, str(source), samples=samples)
+        qgraph, params, _report = quant.quantize_model(folded, str(source), samples=samples, quiet=True,
+                                                       with_qdq=False)
         return qgraph, params
     from ..quant.calibrate import calibrate
     from ..quant.quantize import quantize_graph
@@ -132,3 +133,14 @@ def load_int8(model: str | Path, source: str | Path, input_shapes: dict | None =
     cal = calibrate(folded, source, samples=samples, quiet=True)
     qgraph = quantize_graph(folded, cal.ranges)
     return qgraph, derive_params(qgraph)
+
+
+def _fold(graph):
+    """The compile pipeline's folding for int8 (quant.prefold.fold_for_int8), else passes.fold_model."""
+    try:
+        from ..quant.prefold import fold_for_int8
+    except ImportError:
+        from ..passes import fold_model
+
+        return fold_model(graph)
+    return fold_for_int8(graph)
