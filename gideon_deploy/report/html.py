@@ -88,6 +88,9 @@ def render_summary(data: BuildData, target: Target) -> str:
              ("frames per second", f"{est['fps']:.1f}"), ("energy per frame", f"{est['energy_mj']:.3f} mJ"),
              ("worst output SQNR", _worst_sqnr(quant, "outputs")),
              ("worst tensor SQNR", _worst_sqnr(quant, "tensors"))]
+    if quant.get("preprocess"):
+        rows.append(("calibration", escape(f"{quant.get('samples', '?')} sample(s) from "
+                                           f"{quant.get('calibration_source', '?')}: {quant['preprocess']}")))
     agree = quant.get("ort_agreement")
     if agree:
         rows.append(("onnxruntime agreement", f"{100 * agree['identical_fraction']:.2f}% identical, "
