@@ -37,7 +37,7 @@ def test_teacher_targets_are_nms_keypoints_and_unit_grid_descriptors():
     t = Teacher(TEACHER)
     img = augmented_sample(read_image(IMAGES / "calib" / "brick.png"), np.random.default_rng(0), (192, 256))
     kp, desc = t.targets(img)
-    assert t.family == "alike"
+    assert t.family == "alike" and Teacher(TEACHER).family == "alike"   # also before any run
     assert kp.shape == (192, 256) and set(np.unique(kp)) <= {0, 1} and kp.sum() > 20
     ys, xs = np.nonzero(kp)
     d = np.maximum(np.abs(ys[:, None] - ys[None]), np.abs(xs[:, None] - xs[None]))

@@ -47,8 +47,14 @@ def student_onnx(module, options: dict[str, Any], adaptive_threshold: float | No
 def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *,
             student: dict[str, Any] | None = None, config: DistillConfig | None = None,
             checkpoint: str | Path | None = None, heatmap_output: str | None = None,
-            desc_output: str | None = None, progress: Progress | None = None) -> dict:
-    """Distil a Gideon (options ``student``, as for zoo export) from ``teacher``; write ``output``."""
+            desc_output: str | None = None, progress: Progress | None = None,
+            cache: str | Path | None = None) -> dict:
+    """Distil a Gideon (options ``student``, as for zoo export) from ``teacher``; write ``output``.
+
+    ``checkpoint``: folder of the resumable checkpoint and (unless ``cache`` is
+    given) of the cached teacher targets; without either the targets are cached
+    in ``gideon-distill-cache`` in the temp directory and nothing is checkpointed.
+    """
     from ..onnx_export import check_output_path, write_atomic
     from ..options import parse_options
     from .teacher import Teacher
@@ -67,8 +73,9 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
     if cfg.steps < 1 or cfg.batch < 1:
         raise BadInputError(f"--steps {cfg.steps} / --batch {cfg.batch}: both must be positive")
     t = Teacher(teacher, heatmap_output, desc_output)
-    folder = Path(checkpoint) if checkpoint is not None else Path(tempfile.gettempdir()) / "gideon-distill-cache"
-    trainer, summary = run_training(t, images, cfg, folder, progress)
+    folder = None if checkpoint is None else Path(checkpoint)
+    targets = Path(cache) if cache is not None else folder or Path(tempfile.gettempdir()) / "gideon-distill-cache"
+    trainer, summary = run_training(t, images, cfg, folder, progress, targets)
     provenance = {"teacher": t.path.name, "images": sorted(Path(d).name for d in images),
                   "steps": summary["steps"], "batch": cfg.batch, "crop": cfg.crop, "seed": cfg.seed,
                   "augs": cfg.augs}

@@ -61,7 +61,10 @@ class Teacher:
 
     @property
     def family(self) -> str:
-        return self.model.layout.family if self.model.layout else "unknown"
+        """superpoint or alike (runs the teacher once on a blank image if it has not run yet)."""
+        if self.model.layout is None:
+            self.model.outputs(np.zeros(self.size, np.uint8))
+        return self.model.layout.family
 
 
 def pool_descriptors(desc: np.ndarray, cell: int, name: str = "teacher") -> np.ndarray:

@@ -216,15 +216,18 @@ Progress = Callable[[str, int, int, dict], None]
 
 
 def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig, checkpoint: Path | None,
-                 progress: Progress | None = None) -> tuple[Trainer, dict]:
-    """Train (or resume) to cfg.steps; returns the trainer and a summary."""
+                 progress: Progress | None = None, cache: Path | None = None) -> tuple[Trainer, dict]:
+    """Train (or resume) to cfg.steps; returns the trainer and a summary.
+
+    Teacher targets are cached in ``cache`` (default: the checkpoint folder)."""
     import torch
 
     torch.set_num_threads(max(1, cfg.threads))
     photos, train_idx, val_idx = split_photos(images)
     cb = (lambda what: (lambda i, n: progress(what, i, n, {}))) if progress else (lambda what: None)
-    pool = make_pool(teacher, photos, train_idx, cfg.augs, cfg.seed, checkpoint, "train", cb("teacher targets"))
-    val = make_pool(teacher, photos, val_idx, VAL_AUGS, cfg.seed, checkpoint, "val", cb("teacher targets (val)"))
+    cache = cache or checkpoint
+    pool = make_pool(teacher, photos, train_idx, cfg.augs, cfg.seed, cache, "train", cb("teacher targets"))
+    val = make_pool(teacher, photos, val_idx, VAL_AUGS, cfg.seed, cache, "val", cb("teacher targets (val)"))
     trainer = Trainer(cfg)
     key = config_key(cfg, teacher.path, photos)
     state = load_checkpoint(checkpoint, key)
