@@ -13,60 +13,72 @@
  */
 #include "gd_kernels.h"
 
-/* The taps k in [0, kernel) whose input coordinate o*stride - pad + k*dilation lies in [0, size). */
-static void valid_taps(int32_t o, int32_t stride, int32_t pad, int32_t dilation, int32_t kernel, int32_t size,
-                       int32_t *k_begin, int32_t *k_end)
+#define GD_CONV_CHUNK 128 /* output columns accumulated at once (int32 scratch on the stack) */
+
+/* Output columns [lo, hi) of [0, out_w) whose input column ox*stride - pad + k*dilation is in [0, size). */
+static void valid_columns(int32_t k, int32_t stride, int32_t pad, int32_t dilation, int32_t size, int32_t out_w,
+                          int32_t *lo, int32_t *hi)
 {
-    const int32_t base = o * stride - pad;
-    int32_t lo = 0, hi = kernel;
-    while (lo < hi && base + lo * dilation < 0) {
-        lo++;
+    const int32_t off = k * dilation - pad;  /* ix = ox * stride + off */
+    int32_t a = (off >= 0) ? 0 : (-off + stride - 1) / stride;
+    int32_t b = (size - 1 - off >= 0) ? (size - 1 - off) / stride + 1 : 0;
+    *lo = a;
+    *hi = (b < out_w) ? b : out_w;
+    if (*hi < *lo) {
+        *hi = *lo;
     }
-    while (hi > lo && base + (hi - 1) * dilation >= size) {
-        hi--;
-    }
-    *k_begin = lo;
-    *k_end = hi;
 }
 
+/* The loop nest: for each output channel and row, the accumulators of a chunk of output columns
+ * start at the bias and collect (x + input_offset) * w over input channels and taps; the
+ * innermost loop runs along the columns, contiguous in memory for stride 1. Taps outside the
+ * input are skipped: ONNX pads Conv with the input zero point, which contributes
+ * (zp + input_offset) * w = 0.
+ * Hazard: the int32 accumulator. |x + offset| <= 255 and |w| <= 127; derive_params proved
+ * sum |w| * 255 + |bias| < 2^31 for this layer before any C was generated, so no partial sum
+ * overflows, and integer sums do not depend on their order. */
 void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output)
 {
     const int32_t in_c_per_group = p->in_c / p->groups;
     const int32_t out_c_per_group = p->out_c / p->groups;
     const size_t plane = (size_t)band->in_rows * (size_t)p->in_w;
-    int32_t oc, oy, ox, ic, ky, kx;
+    int32_t acc[GD_CONV_CHUNK];
+    int32_t oc, oy, c0, ic, ky, kx, ox;
     for (oc = 0; oc < p->out_c; ++oc) {
         const int32_t group = oc / out_c_per_group;
         const int8_t *w_oc = p->weights + (size_t)oc * (size_t)(in_c_per_group * p->kernel_h * p->kernel_w);
         const int8_t *in_g = input + (size_t)(group * in_c_per_group) * plane;
         for (oy = band->row_begin; oy < band->row_end; ++oy) {
-            int32_t ky0, ky1;
             int8_t *out_row = output + ((size_t)oc * (size_t)band->out_rows + (size_t)(oy % band->out_rows)) * (size_t)p->out_w;
-            valid_taps(oy, p->stride_h, p->pad_top, p->dilation_h, p->kernel_h, p->in_h, &ky0, &ky1);
-            for (ox = 0; ox < p->out_w; ++ox) {
-                const int32_t ix0 = ox * p->stride_w - p->pad_left;
-                int32_t kx0, kx1, out;
-                /* Hazard: the int32 accumulator. |x + offset| <= 255 and |w| <= 127, so each
-                 * product is < 2^15; derive_params proved sum |w| * 255 + |bias| < 2^31 for
-                 * this layer before any C was generated, so no partial sum can overflow. */
-                int32_t acc = p->bias[oc];
-                valid_taps(ox, p->stride_w, p->pad_left, p->dilation_w, p->kernel_w, p->in_w, &kx0, &kx1);
-                for (ic = 0; ic < in_c_per_group; ++ic) {
-                    const int8_t *in_c = in_g + (size_t)ic * plane;
-                    const int8_t *w_c = w_oc + (size_t)(ic * p->kernel_h * p->kernel_w);
-                    for (ky = ky0; ky < ky1; ++ky) {
-                        /* Taps outside the input are skipped: ONNX pads Conv with the input zero
-                         * point, which contributes (zp + input_offset) * w = 0. */
-                        const int32_t iy = oy * p->stride_h - p->pad_top + ky * p->dilation_h;
-                        const int8_t *row = in_c + (size_t)(iy % band->in_rows) * (size_t)p->in_w;
-                        const int8_t *w_row = w_c + ky * p->kernel_w;
-                        for (kx = kx0; kx < kx1; ++kx) {
-                            acc += ((int32_t)row[ix0 + kx * p->dilation_w] + p->input_offset) * (int32_t)w_row[kx];
+            for (c0 = 0; c0 < p->out_w; c0 += GD_CONV_CHUNK) {
+                const int32_t c1 = (c0 + GD_CONV_CHUNK < p->out_w) ? c0 + GD_CONV_CHUNK : p->out_w;
+                for (ox = c0; ox < c1; ++ox) {
+                    acc[ox - c0] = p->bias[oc];
+                }
+                for (ky = 0; ky < p->kernel_h; ++ky) {
+                    const int32_t iy = oy * p->stride_h - p->pad_top + ky * p->dilation_h;
+                    if (iy < 0 || iy >= p->in_h) {
+                        continue;
+                    }
+                    for (kx = 0; kx < p->kernel_w; ++kx) {
+                        const int32_t off = kx * p->dilation_w - p->pad_left;
+                        int32_t lo, hi;
+                        valid_columns(kx, p->stride_w, p->pad_left, p->dilation_w, p->in_w, p->out_w, &lo, &hi);
+                        lo = (lo > c0) ? lo : c0;
+                        hi = (hi < c1) ? hi : c1;
+                        for (ic = 0; ic < in_c_per_group; ++ic) {
+                            const int8_t *row = in_g + (size_t)ic * plane + (size_t)(iy % band->in_rows) * (size_t)p->in_w;
+                            const int32_t w = w_oc[(ic * p->kernel_h + ky) * p->kernel_w + kx];
+                            for (ox = lo; ox < hi; ++ox) {
+                                acc[ox - c0] += ((int32_t)row[ox * p->stride_w + off] + p->input_offset) * w;
+                            }
                         }
                     }
                 }
-                out = gd_requantize(acc, p->output_multiplier[oc], p->output_shift[oc]) + p->output_offset;
-                out_row[ox] = (int8_t)gd_clamp(out, p->activation_min, p->activation_max);
+                for (ox = c0; ox < c1; ++ox) {
+                    const int32_t y = gd_requantize(acc[ox - c0], p->output_multiplier[oc], p->output_shift[oc]) + p->output_offset;
+                    out_row[ox] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+                }
             }
         }
     }
