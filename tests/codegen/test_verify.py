@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 
-import numpy as np
 import onnx
 import pytest
 from click.testing import CliRunner
