@@ -17,6 +17,7 @@ from .tiny import tiny_onnx
 
 
 @pytest.mark.cc
+@pytest.mark.slow
 def test_host_bit_exact_with_layers(tiny_untiled):
     out, _ = tiny_untiled
     report = verify_build(out, on="host", count=3, layers=True)
@@ -43,6 +44,7 @@ def test_qemu_bit_exact(tiny_tiled):
 
 
 @pytest.mark.arm
+@pytest.mark.slow
 def test_stm32n6_stub_links(tiny_untiled, tmp_path):
     out, (_, _, _, generated) = tiny_untiled
     elf = build_stm32n6(out, tmp_path / "n6.elf")
@@ -52,6 +54,7 @@ def test_stm32n6_stub_links(tiny_untiled, tmp_path):
 
 
 @pytest.mark.cc
+@pytest.mark.slow
 def test_mismatch_is_reported(tiny_untiled, tmp_path):
     """A corrupted kernel must fail verification with the tensor, index and both values."""
     src, _ = tiny_untiled
@@ -82,9 +85,10 @@ def test_cli_compile_and_verify(tmp_path):
     res = runner.invoke(main, ["verify", str(tmp_path / "build"), "-n", "2"])
     assert res.exit_code == 0, res.output
     assert "bit-exact" in res.output
-    (tmp_path / "build" / "kernels" / "gd_conv_s8.c").write_text(
-        (tmp_path / "build" / "kernels" / "gd_conv_s8.c").read_text().replace("int32_t acc = p->bias[oc];",
-                                                                            "int32_t acc = p->bias[oc] + 999;"))
+    conv = tmp_path / "build" / "kernels" / "gd_conv_s8.c"
+    text = conv.read_text()
+    assert "acc[ox - c0] = p->bias[oc];" in text
+    conv.write_text(text.replace("acc[ox - c0] = p->bias[oc];", "acc[ox - c0] = p->bias[oc] + 999;"))
     res = runner.invoke(main, ["verify", str(tmp_path / "build"), "-n", "1"])
     assert res.exit_code == EXIT_MISMATCH, res.output
     assert "differs at flat index" in res.output
