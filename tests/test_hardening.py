@@ -416,3 +416,63 @@ def test_subprocess_entry_point(models, tmp_path, case, command):
     assert proc.stderr.startswith("error: ")
     for name in names:
         assert name in proc.stderr
+
+
+# ----------------------------------------------------------------------------- output paths, option values
+
+def _unwritable(tmp: Path) -> Path:
+    return tmp / "no_such_folder" / "out"
+
+
+@pytest.mark.parametrize("command, args, names", [
+    ("inspect", ["--json", "{bad}.json"], ["cannot write", "no_such_folder"]),
+    ("fold", ["-o", "{bad}.onnx"], ["no_such_folder", "does not exist"]),
+    ("quantize", ["-o", "{bad}.qdq.onnx", "--quiet"], ["no_such_folder", "does not exist"]),
+    ("quantize", ["-o", "{tmp}/q.txt"], ["q.txt", "must end in .onnx"]),
+    ("quantize", ["-o", "{tmp}/q.qdq.onnx", "--samples", "0"], ["--samples", "positive"]),
+    ("compile", ["-o", "{tmp}/B", "--samples", "-2"], ["--samples", "positive"]),
+    ("compile", ["-o", "{tmp}/B", "--profile", "warp9"], ["'warp9'", "dk-overdrive"]),
+    ("check", ["--max-latency-ms", "1", "--profile", "warp9"], ["'warp9'", "dk-overdrive"]),
+])
+def test_bad_output_or_option_value(models, tmp_path, command, args, names):
+    args = [a.format(bad=_unwritable(tmp_path), tmp=tmp_path) for a in args]
+    code, out, result = run_cli(command, models["good"], *args)
+    assert_clean(code, out, result, EXIT_BAD_INPUT, names)
+
+
+@pytest.mark.xfail(strict=True, reason="plan --json/--svg and check --json into a missing folder end in "
+                   "'internal error: FileNotFoundError' (exit 1): cli/plan.py writes with Path.write_text "
+                   "unguarded; it should raise BadInputError naming the path, as inspect --json does")
+@pytest.mark.parametrize("command, option", [("plan", "--json"), ("plan", "--svg"), ("check", "--json")])
+def test_plan_outputs_into_a_missing_folder(models, tmp_path, command, option):
+    target = _unwritable(tmp_path)
+    code, out, result = run_cli(command, models["good"], option, target, "--max-weights" if command == "check"
+                                else "--no-tensors", *(["1MiB"] if command == "check" else []))
+    assert_clean(code, out, result, EXIT_BAD_INPUT, ["no_such_folder"])
+
+
+def test_compile_creates_missing_parent_folders(models, tmp_path):
+    code, out, result = run_cli("compile", models["good"], "-o", _unwritable(tmp_path) / "BUILD", "--samples", "2")
+    assert_clean(code, out, result, EXIT_OK, ["no_such_folder"])
+    assert (_unwritable(tmp_path) / "BUILD" / "summary.json").is_file()
+
+
+@pytest.mark.xfail(strict=True, reason="compile -o FILE/BUILD (a parent that is a file) ends in 'internal error: "
+                   "FileExistsError' (exit 1) after the whole compile ran (pipeline.py / cli/compile.py): it "
+                   "should refuse up front with BadInputError naming the path")
+def test_compile_under_a_file(models, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    code, out, result = run_cli("compile", models["good"], "-o", tmp_path / "afile" / "BUILD", "--samples", "2")
+    assert_clean(code, out, result, EXIT_BAD_INPUT, ["afile"])
+
+
+@pytest.mark.xfail(strict=True, reason="check --max-latency-ms and compile --budget-latency-ms accept a negative "
+                   "or NaN limit: check reports it exceeded (exit 5, 'latency 0.040 ms > limit nan ms'), compile "
+                   "exits 5 on -1 and 0 on nan (the NaN limit is silently ignored); a limit that cannot hold is "
+                   "bad input (cli/plan.py, cli/compile.py)")
+@pytest.mark.parametrize("limit", ["-1", "nan"])
+@pytest.mark.parametrize("command, option", [("check", "--max-latency-ms"), ("compile", "--budget-latency-ms")])
+def test_latency_limit_must_be_a_positive_number(models, tmp_path, command, option, limit):
+    extra = ["-o", str(tmp_path / "B"), "--samples", "2"] if command == "compile" else []
+    code, out, result = run_cli(command, models["good"], option, limit, *extra)
+    assert_clean(code, out, result, EXIT_BAD_INPUT, [option])
