@@ -66,8 +66,14 @@ int main(void)
         {
             static const gd_kp_params_t kp = {GD_KP_HEIGHT, GD_KP_WIDTH, GD_KP_OFFSET, GD_KP_RADIUS,
                                               GD_KP_BORDER, GD_KP_TOP_K};
-            const int32_t n = gd_kp_detect(&kp, gd_model_output(GD_KP_HEAT_OUTPUT), GD_KP_THRESHOLD_LEVEL, keypoints);
-            int32_t k;
+            static int32_t ema = 0;
+            const int8_t *heat = gd_model_output(GD_KP_HEAT_OUTPUT);
+            int32_t level = GD_KP_THRESHOLD_LEVEL, n, k;
+            if (GD_KP_ADAPTIVE) { /* the paper's EMA of the top-pixel mean, frame by frame */
+                ema = gd_kp_ema(ema, gd_kp_top_pixel_mean(heat, GD_KP_HEIGHT * GD_KP_WIDTH, GD_KP_ADAPTIVE_K), frame == 1u);
+                level = ema;
+            }
+            n = gd_kp_detect(&kp, heat, level, keypoints);
             print_uint("  keypoints: ", (uint32_t)n, "\r\n");
             for (k = 0; k < n && k < GD_PRINT_KEYPOINTS; ++k) {
                 print_uint("  x ", (uint32_t)keypoints[k].x, "");
