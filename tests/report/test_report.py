@@ -141,3 +141,21 @@ def test_report_of_a_real_compile(tmp_path):
     assert f"<td>worst_sqnr_db</td><td>{summary['worst_sqnr_db']}</td>" in page
     for s in SECTIONS:
         assert f'<section id="{s}">' in page
+
+
+@pytest.mark.slow
+def test_rebuilt_plan_draws_the_same_picture_as_the_planner_plan():
+    """plan_from_json(plan_to_json(p)) draws exactly plan_to_svg(p), untiled and tiled (line buffers)."""
+    from gideon_deploy.plan.planner import plan_graph
+    from gideon_deploy.plan.types import plan_to_json
+
+    from .build_dir import quantize
+
+    qgraph, _ = quantize(MODELS / "alike-t_192x256.onnx", samples=2)
+    target = load_target("stm32n6")
+    for tile in ("off", "on"):
+        plan = plan_graph(qgraph, target, tile=tile)
+        data = json.loads(json.dumps(plan_to_json(plan)))
+        if tile == "on":
+            assert plan.segments and any("@rows" in n for n in data["tensors"])
+        assert plan_to_svg(plan_from_json(data), target) == plan_to_svg(plan, target)
