@@ -17,7 +17,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..errors import BadInputError, InternalError
-from .toolchain import (ARM_FLAGS, HOST_FLAGS, SANITIZER_ENV, find_tool, run_tool)
+from .toolchain import ARM_FLAGS, HOST_FLAGS, SANITIZE_FLAGS, SANITIZER_ENV, find_tool, run_tool
 
 QEMU_TIMEOUT_S = 1800
 
@@ -33,11 +33,24 @@ def model_sources(build: Path) -> list[Path]:
 
 
 def build_host(build: Path, out: Path, layers: bool = False) -> Path:
-    """The sanitized debug host runner (guard words on, optionally dumping every layer)."""
+    """The sanitized debug host runner (guard words on, optionally dumping every layer).
+
+    Each source is compiled separately: the kernels at the sanitizer flags' -O2, the call
+    sequence (gd_model.c, thousands of lines for a finely tiled model) at -O1 -g0, where ASan
+    instrumentation is cheap to compile; then one link.
+    """
     defines = ["-DGD_DEBUG"] + (["-DGD_LAYER_DUMP"] if layers else [])
-    cmd = [find_tool("gcc"), *HOST_FLAGS, *defines, f"-I{build}", f"-I{build / 'kernels'}",
-           *map(str, model_sources(build)), "-o", str(out), "-lm"]
-    run_tool(cmd, what="host build")
+    gcc = find_tool("gcc")
+    objects = []
+    for src in model_sources(build):
+        obj = out.parent / f"{out.name}_{src.parent.name}_{src.stem}.o"
+        flags = list(HOST_FLAGS)
+        if src.name == "gd_model.c":
+            flags = [f for f in flags if f not in ("-O2", "-g1")] + ["-O1", "-g0"]
+        run_tool([gcc, *flags, *defines, f"-I{build}", f"-I{build / 'kernels'}", "-c", str(src), "-o", str(obj)],
+                 what=f"host build of {src.name}")
+        objects.append(str(obj))
+    run_tool([gcc, *SANITIZE_FLAGS, *objects, "-o", str(out), "-lm"], what="host link")
     return out
 
 
