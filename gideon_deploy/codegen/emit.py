@@ -169,7 +169,7 @@ def call_sites(g: Graph, plan: Any, calls: Mapping[str, list[Call]], slots: Mapp
     sites, layers = [], []
     for step in plan.steps:
         seg = segments.get(step.name) or by_ops.get(tuple(step.ops))
-        if seg is not None and len(step.ops) >= 1 and seg.bands > 1:
+        if seg is not None:
             lines = band_schedule(g, seg, calls, slots)
             outs = list(seg.outputs)
             comment = (f"segment {seg.name}: {len(seg.ops)} ops in {seg.bands} row bands "

@@ -42,8 +42,13 @@ def band_schedule(g: Graph, seg: Any, calls: Mapping[str, list[Call]], slots: Ma
             ins, in_rows = zip(*(buffer(n) if n else ("NULL", 1) for n in op.inputs))
             dst, out_rows = buffer(op.outputs[0])
             for c in calls[name]:
-                lines.append(banded_call(g, seg, op, c, list(ins), list(in_rows), dst, out_rows, r0, r1, resolve))
+                call = banded_call(g, seg, op, c, list(ins), list(in_rows), dst, out_rows, r0, r1, resolve)
+                lines.append(f"{call} /* {c_comment(op.name)} ({op.kind}) rows {r0}..{r1 - 1} */")
     return lines
+
+
+def c_comment(text: str) -> str:
+    return text.replace("*/", "* /")
 
 
 def banded_call(g: Graph, seg: Any, op: Any, c: Call, ins: list[str], in_rows: list[int], dst: str,
