@@ -1,6 +1,7 @@
 """Teacher targets on a real teacher, a tiny end-to-end distillation, resume, the CLI and --pretrained."""
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -105,5 +106,7 @@ def test_cli_export_pretrained(tmp_path):
         return
     assert r.exit_code == EXIT_OK, r.output
     assert out.read_bytes() == pretrained_path().read_bytes()
+    assert len(out.read_bytes()) < 5_000_000
     meta = {p.key: p.value for p in onnx.load(out).metadata_props}
     assert meta["weights"].startswith("distilled from") and float(meta["adaptive_threshold"]) > 0
+    assert json.loads(meta["options"])["desc_dim"] == 64 and json.loads(meta["distill"])["steps"] > 0
