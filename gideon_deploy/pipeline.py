@@ -157,6 +157,8 @@ def stage_quantize(b: Build) -> None:
         b.log(f"calibrating on the built-in real photos in {source} (pass --calib DIR for your own data)")
     b.qgraph, b.params, report = quantize_model(b.folded, source, observer=b.observer, samples=b.samples,
                                                 quiet=True)
+    if report.get("preprocess"):
+        b.log(f"calibration: {report.get('samples')} samples from {source}; {report['preprocess']}")
     b.quant_report = {k: v for k, v in report.items() if k != "calibration_seconds"}
     (b.out / "model.qdq.onnx").write_bytes(export_qdq(b.qgraph).SerializeToString())
     _write(b.out / "quant_report.json", report_json(b.quant_report))
@@ -277,9 +279,13 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
     if stop_after is not None and stop_after not in STOP_POINTS:
         raise BadInputError(f"--stop-after {stop_after!r}: choose one of {list(STOP_POINTS)}")
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise BadInputError(f"output {out} exists and is not a folder")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    for folder in [out, *out.parents]:
+        if folder.exists() and not folder.is_dir():
+            raise BadInputError(f"output {out}: {folder} exists and is not a folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInputError(f"output {out}: cannot create {out.parent} ({exc.strerror})") from None
     tmp = Path(tempfile.mkdtemp(prefix=f"gideon-build-{out.name}-"))   # the system temp folder
     dump = Path(dump_ir) if dump_ir is not None else None
     if dump is not None:

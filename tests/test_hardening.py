@@ -188,6 +188,21 @@ def test_bad_model(models, tmp_path, case, command):
     _, expected, names = MODEL_CASES[case]
     code, out, result = run_cli(command, models[case], *_extra(command, tmp_path))
     assert_clean(code, out, result, expected, names)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "a failed command left output behind"
+
+
+def test_failed_compile_keeps_the_previous_build(models, tmp_path):
+    """A good BUILD, then a compile of a broken model into it: the error, and the good BUILD untouched."""
+    build = tmp_path / "BUILD"
+    code, out, result = run_cli("compile", models["good"], "-o", build, "--samples", "2")
+    assert_clean(code, out, result, EXIT_OK, [])
+    before = {p.relative_to(build): p.read_bytes() for p in sorted(build.rglob("*")) if p.is_file()}
+    for case in ("truncated", "unsupported_ops", "nan_weight"):
+        code, out, result = run_cli("compile", models[case], "-o", build, "--samples", "2")
+        assert_clean(code, out, result, MODEL_CASES[case][1], [f"{case}.onnx"])
+        after = {p.relative_to(build): p.read_bytes() for p in sorted(build.rglob("*")) if p.is_file()}
+        assert after == before, case
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["BUILD"]
 
 
 @pytest.mark.parametrize("command", MODEL_COMMANDS)
@@ -218,9 +233,6 @@ def test_missing_model_file(tmp_path, command):
     assert_clean(code, out, result, EXIT_BAD_INPUT, ["nope.onnx"])
 
 
-@pytest.mark.xfail(strict=True, reason="quantize/plan/compile say only 'calibration produced a non-finite "
-                   "activation (inf or NaN)', naming no tensor or node (quant/calibrate.py): it should name the "
-                   "first non-finite tensor and its producer (here bn1, folded into conv1)")
 @pytest.mark.parametrize("command", ["quantize", "plan", "compile"])
 def test_batchnorm_negative_variance_names_the_node(models, tmp_path, command):
     """A BatchNormalization with a negative variance makes NaN: the message must name bn1 / bn_var."""
@@ -229,9 +241,6 @@ def test_batchnorm_negative_variance_names_the_node(models, tmp_path, command):
     assert "bn1" in out or "bn_var" in out, out
 
 
-@pytest.mark.xfail(strict=True, reason="fold exits 0 on a BatchNormalization with a negative variance and "
-                   "writes a model that computes NaN (its own --check prints 'max abs error nan' and passes); "
-                   "passes/fold_batchnorm.py should raise BadInputError naming bn1/bn_var")
 def test_fold_rejects_batchnorm_negative_variance(models, tmp_path):
     code, out, result = run_cli("fold", models["bn_negative_variance"], "-o", tmp_path / "f.onnx")
     assert_clean(code, out, result, EXIT_BAD_INPUT, ["bn_negative_variance.onnx", "bn1"])
@@ -286,6 +295,7 @@ def test_bad_calibration(models, calib, tmp_path, case, command):
     path, expected, names = calib[case]
     code, out, result = run_cli(command, models["good"], "--calib", path, *_extra(command, tmp_path))
     assert_clean(code, out, result, expected, names)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "a failed command left output behind"
 
 
 def test_dangling_image_link_names_the_folder(models, tmp_path):
@@ -318,9 +328,6 @@ def test_quantize_says_how_odd_images_were_resized(models, odd_images, tmp_path)
                                               "centre crop to 32x32", "3 samples"])
 
 
-@pytest.mark.xfail(strict=True, reason="compile converts images of another size/channel count silently: "
-                   "it prints neither the preprocessing line quantize prints nor the calibration folder "
-                   "(pipeline.py / cli/compile.py; the line is in quant_report.json 'preprocess')")
 def test_compile_says_how_odd_images_were_resized(models, odd_images, tmp_path):
     code, out, result = run_cli("compile", models["good"], "--calib", odd_images, "-o", tmp_path / "BUILD")
     assert_clean(code, out, result, EXIT_OK, ["grayscale", "resize (aspect kept) to cover 32x32"])
@@ -364,6 +371,7 @@ def targets(tmp_path_factory) -> dict[str, Path]:
 def test_bad_target_file(models, targets, tmp_path, case, command):
     code, out, result = run_cli(command, models["good"], "--target", targets[case], *_extra(command, tmp_path))
     assert_clean(code, out, result, EXIT_BAD_INPUT, TARGET_CASES[case][1])
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "a failed command left output behind"
 
 
 @pytest.mark.parametrize("command", TARGET_COMMANDS)
@@ -375,10 +383,6 @@ def test_unknown_target_name(models, tmp_path, command):
 # ----------------------------------------------------------------------------- sizes
 
 BAD_SIZES = ["12 parsecs", "-3KB", "1e9", "", "MiB", "1.5.2 MiB"]
-EMPTY_IGNORED = pytest.mark.xfail(strict=True, reason="compile ignores an empty --budget-activations/--budget-weights "
-                                  "('if budget_activations:' in cli/compile.py) instead of rejecting it as check does")
-
-
 @pytest.mark.parametrize("size", BAD_SIZES)
 @pytest.mark.parametrize("option", ["--max-activations", "--max-weights"])
 def test_check_bad_size(models, option, size):
@@ -386,7 +390,7 @@ def test_check_bad_size(models, option, size):
     assert_clean(code, out, result, EXIT_BAD_INPUT, [option, repr(size), "1MiB"])
 
 
-@pytest.mark.parametrize("size", [pytest.param(s, marks=EMPTY_IGNORED) if s == "" else s for s in BAD_SIZES])
+@pytest.mark.parametrize("size", BAD_SIZES)
 @pytest.mark.parametrize("option", ["--budget-activations", "--budget-weights"])
 def test_compile_bad_size(models, tmp_path, option, size):
     out_dir = tmp_path / "BUILD"
@@ -440,9 +444,6 @@ def test_bad_output_or_option_value(models, tmp_path, command, args, names):
     assert_clean(code, out, result, EXIT_BAD_INPUT, names)
 
 
-@pytest.mark.xfail(strict=True, reason="plan --json/--svg and check --json into a missing folder end in "
-                   "'internal error: FileNotFoundError' (exit 1): cli/plan.py writes with Path.write_text "
-                   "unguarded; it should raise BadInputError naming the path, as inspect --json does")
 @pytest.mark.parametrize("command, option", [("plan", "--json"), ("plan", "--svg"), ("check", "--json")])
 def test_plan_outputs_into_a_missing_folder(models, tmp_path, command, option):
     target = _unwritable(tmp_path)
@@ -457,19 +458,12 @@ def test_compile_creates_missing_parent_folders(models, tmp_path):
     assert (_unwritable(tmp_path) / "BUILD" / "summary.json").is_file()
 
 
-@pytest.mark.xfail(strict=True, reason="compile -o FILE/BUILD (a parent that is a file) ends in 'internal error: "
-                   "FileExistsError' (exit 1) after the whole compile ran (pipeline.py / cli/compile.py): it "
-                   "should refuse up front with BadInputError naming the path")
 def test_compile_under_a_file(models, tmp_path):
     (tmp_path / "afile").write_text("x")
     code, out, result = run_cli("compile", models["good"], "-o", tmp_path / "afile" / "BUILD", "--samples", "2")
     assert_clean(code, out, result, EXIT_BAD_INPUT, ["afile"])
 
 
-@pytest.mark.xfail(strict=True, reason="check --max-latency-ms and compile --budget-latency-ms accept a negative "
-                   "or NaN limit: check reports it exceeded (exit 5, 'latency 0.040 ms > limit nan ms'), compile "
-                   "exits 5 on -1 and 0 on nan (the NaN limit is silently ignored); a limit that cannot hold is "
-                   "bad input (cli/plan.py, cli/compile.py)")
 @pytest.mark.parametrize("limit", ["-1", "nan"])
 @pytest.mark.parametrize("command, option", [("check", "--max-latency-ms"), ("compile", "--budget-latency-ms")])
 def test_latency_limit_must_be_a_positive_number(models, tmp_path, command, option, limit):

@@ -6,7 +6,7 @@ import click
 from .. import pipeline
 from ..plan.planner import TILE_MODES
 from ..target import parse_size
-from .options import input_shape_option, parse_input_shapes
+from .options import input_shape_option, parse_input_shapes, positive_limit
 
 
 @click.command("compile")
@@ -39,11 +39,11 @@ def compile_cmd(model, target_name, out_dir, calibration, samples, observer, til
                 budget_weights, budget_latency_ms, verify_on, stop_after, dump_ir, input_shapes) -> None:
     """Compile MODEL (float ONNX) to int8 C: fold, quantize, plan, estimate, generate (and verify)."""
     budgets = {}
-    if budget_activations:
+    if budget_activations is not None:
         budgets["activations"] = parse_size(budget_activations, "--budget-activations")
-    if budget_weights:
+    if budget_weights is not None:
         budgets["weights"] = parse_size(budget_weights, "--budget-weights")
-    if budget_latency_ms is not None:
+    if positive_limit(budget_latency_ms, "--budget-latency-ms") is not None:
         budgets["latency_ms"] = budget_latency_ms
     summary = pipeline.compile_model(
         model, out_dir, target_name, input_shapes=parse_input_shapes(input_shapes), calibration=calibration,

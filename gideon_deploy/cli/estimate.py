@@ -8,13 +8,7 @@ import click
 
 from .. import pipeline
 from ..target import load_target
-from .options import input_shape_option, parse_input_shapes
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+from .options import input_shape_option, parse_input_shapes, write_output
 
 
 def format_estimate(est, limit: int | None = None) -> str:
@@ -48,7 +42,7 @@ def estimate_cmd(model, target_name, profile, tile, calib, json_path, input_shap
                f"{plan.spilled_bytes} bytes spilled")
     click.echo(format_estimate(est), nl=False)
     if json_path:
-        _write_text(Path(json_path), json.dumps(est.to_json(), indent=2, sort_keys=True) + "\n")
+        write_output(json_path, json.dumps(est.to_json(), indent=2, sort_keys=True) + "\n", "--json")
         click.echo(f"wrote {json_path}")
 
 
@@ -66,10 +60,10 @@ def fit_latency_cmd(target_name, bench, write, loo) -> None:
     click.echo(table, nl=False)
     if write:
         fit_path = Path(target.path).parent / "cost_fit.toml"
-        _write_text(fit_path, toml_text)
+        write_output(fit_path, toml_text)
         click.echo(f"wrote {fit_path}")
         doc = pipeline.latency_doc_path()
-        _write_text(doc, pipeline.latency_doc(table))
+        write_output(doc, pipeline.latency_doc(table))
         click.echo(f"wrote {doc}")
 
 

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import importlib
 import json
-from pathlib import Path
 
 import click
 
@@ -14,7 +13,7 @@ from ..plan.planner import TILE_MODES, plan_graph
 from ..plan.report import format_report, plan_to_svg
 from ..plan.types import plan_to_json
 from ..target import load_target, parse_size
-from .options import input_shape_option, parse_input_shapes
+from .options import input_shape_option, parse_input_shapes, positive_limit, write_output
 
 target_option = click.option("--target", "target_name", default="stm32n6", show_default=True,
                              help="Target name (targets/NAME/target.toml) or path to a target .toml.")
@@ -25,7 +24,7 @@ tile_option = click.option("--tile", type=click.Choice(TILE_MODES), default="aut
 
 
 def _write_json(path: str, data: dict) -> None:
-    Path(path).write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    write_output(path, json.dumps(data, indent=2, sort_keys=True) + "\n", "--json")
 
 
 def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...], calib: str | None):
@@ -52,7 +51,7 @@ def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, calib, inpu
         _write_json(json_path, plan_to_json(plan))
         click.echo(f"wrote {json_path}")
     if svg_path:
-        Path(svg_path).write_text(plan_to_svg(plan, target))
+        write_output(svg_path, plan_to_svg(plan, target), "--svg")
         click.echo(f"wrote {svg_path}")
 
 
@@ -71,6 +70,7 @@ def check_cmd(model, target_name, tile, max_activations, max_weights, max_latenc
               calib, input_shapes) -> None:
     """Exit 0 when MODEL meets every given limit, else exit 5 with one line per violated limit."""
     limits = {}
+    positive_limit(max_latency_ms, "--max-latency-ms")
     if max_activations is not None:
         limits["activations"] = parse_size(max_activations, "--max-activations")
     if max_weights is not None:

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import BadInputError
+
 from ..ir import Graph, Op
 from ._affine import fold_map
 from ._rewrite import rewrite
@@ -37,7 +39,14 @@ def batchnorm_map(graph: Graph, op: Op) -> tuple[np.ndarray, np.ndarray] | None:
     if len(params) != 4 or any(p is None for p in params) or op.attrs.get("training_mode", 0):
         return None
     gamma, beta, mean, var = (p.astype(np.float64).reshape(-1) for p in params)
-    s = gamma / np.sqrt(var + float(op.attrs.get("epsilon", 1e-5)))
+    eps = float(op.attrs.get("epsilon", 1e-5))
+    bad = np.flatnonzero(~(var + eps > 0))
+    if bad.size:
+        source = graph.metadata.get("source", graph.name)
+        raise BadInputError(f"{source}: BatchNormalization {op.name!r} has variance {op.inputs[4]!r} with "
+                            f"var + epsilon <= 0 in {bad.size} channel(s) (first: channel {int(bad[0])}, "
+                            f"var {var[bad[0]]:g}), so the model computes NaN; re-export it with valid statistics")
+    s = gamma / np.sqrt(var + eps)
     return s, beta - mean * s
 
 
