@@ -383,6 +383,8 @@ def test_unknown_target_name(models, tmp_path, command):
 # ----------------------------------------------------------------------------- sizes
 
 BAD_SIZES = ["12 parsecs", "-3KB", "1e9", "", "MiB", "1.5.2 MiB"]
+
+
 @pytest.mark.parametrize("size", BAD_SIZES)
 @pytest.mark.parametrize("option", ["--max-activations", "--max-weights"])
 def test_check_bad_size(models, option, size):
