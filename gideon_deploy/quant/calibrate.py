@@ -2,7 +2,8 @@
 
 For each calibration sample the float graph runs once (``frontend.run_float``,
 asking for every float activation tensor); each tensor's values update that
-tensor's observer and are dropped. Memory is one sample's activations plus the
+tensor's observer (and a running per-channel sum, for bias correction) and
+are dropped. Memory is one sample's activations plus the
 observers' bounded state (two floats, or a histogram of at most 2048 bins).
 """
 from __future__ import annotations
@@ -35,6 +36,7 @@ class Calibration:
     preprocess: str
     seconds: float = 0.0
     inputs: list[dict[str, np.ndarray]] = field(default_factory=list)  # kept for the report
+    channel_means: dict[str, np.ndarray] = field(default_factory=dict)  # mean over axis 1 (bias correction)
 
 
 def float_activations(graph: Graph) -> list[str]:
@@ -102,6 +104,7 @@ def calibrate(graph: Graph, source: str | Path, observer: str = "minmax", sample
                                       for n in names}
     progress = Progress(count_samples(source, samples), "calibrating", quiet)
     kept: list[dict[str, np.ndarray]] = []
+    sums: dict[str, list] = {}
     count = 0
     start = time.perf_counter()
     for x in iter_calibration(source, shape, pre, samples):
@@ -109,6 +112,7 @@ def calibrate(graph: Graph, source: str | Path, observer: str = "minmax", sample
         values = run(graph, feed, names)
         for name in names:
             observers[name].update(values[name])
+            _add_channel_sum(sums, name, values[name])
         if len(kept) < keep_inputs:
             kept.append(feed)
         del values
@@ -121,4 +125,20 @@ def calibrate(graph: Graph, source: str | Path, observer: str = "minmax", sample
         observed={n: o.observed() for n, o in observers.items()},
         observer=observer, samples=count,
         preprocess=pre.describe() if pre is not None else "arrays used as given",
-        seconds=seconds, inputs=kept)
+        seconds=seconds, inputs=kept,
+        channel_means={n: total / max(n_seen, 1) for n, (total, n_seen) in sums.items()})
+
+
+def _add_channel_sum(sums: dict, name: str, x: np.ndarray) -> None:
+    """Running per-channel (axis 1) sum and count of a tensor's values."""
+    x = np.asarray(x)
+    if x.ndim < 2:
+        return
+    axes = (0,) + tuple(range(2, x.ndim))
+    total = x.sum(axis=axes, dtype=np.float64)
+    count = x.size // x.shape[1]
+    if name in sums:
+        sums[name][0] += total
+        sums[name][1] += count
+    else:
+        sums[name] = [total, count]

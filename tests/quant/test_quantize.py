@@ -156,3 +156,17 @@ def test_sigmoid_input_is_cut_to_saturation():
     # a group read by something else than the Sigmoid keeps its range
     g2 = g.replace(outputs=("y", "l"))
     assert math.isclose(float(quantize_graph(g2, ranges).tensor("l").quant.scale), 30.0 / 255, rel_tol=1e-6)
+
+
+def test_bias_correction_removes_the_mean_weight_error():
+    from gideon_deploy.quant.quantize import corrected_bias
+
+    w = np.array([[[[0.3]], [[0.011]]]])  # 1 output channel, 2 inputs, 1x1
+    q, quant = quantize_weight(w, axis=0)
+    w_real = q.astype(np.float64) * float(quant.scale[0])
+    op = Op("Conv", "c", ("x", "w", "b"), ("y",), {"group": 1})
+    mean_x = np.array([0.0, 10.0])
+    b = corrected_bias(op, w, w_real, np.array([1.0]), mean_x)
+    # E[y_int8] = W_q . mean + b' equals the float E[y] = W . mean + b
+    assert math.isclose(float((w_real.reshape(2) @ mean_x) + b[0]), float(w.reshape(2) @ mean_x + 1.0), rel_tol=1e-12)
+    assert corrected_bias(op, w, w_real, np.array([1.0]), None)[0] == 1.0
