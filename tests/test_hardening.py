@@ -472,3 +472,78 @@ def test_latency_limit_must_be_a_positive_number(models, tmp_path, command, opti
     extra = ["-o", str(tmp_path / "B"), "--samples", "2"] if command == "compile" else []
     code, out, result = run_cli(command, models["good"], option, limit, *extra)
     assert_clean(code, out, result, EXIT_BAD_INPUT, [option])
+
+
+# ----------------------------------------------------------------------------- run and verify
+
+@pytest.fixture(scope="module")
+def good_build(models, tmp_path_factory) -> Path:
+    build = tmp_path_factory.mktemp("verify") / "BUILD"
+    code, out, result = run_cli("compile", models["good"], "-o", build, "--samples", "2")
+    assert_clean(code, out, result, EXIT_OK, [])
+    return build
+
+
+@pytest.mark.slow
+@pytest.mark.cc
+@pytest.mark.xfail(strict=True, reason="verify BUILD with a relative BUILD path ends in 'internal error: "
+                   "FileNotFoundError: BUILD/verify/host_runner' (exit 1): codegen/build.py run_host runs the "
+                   "relative exe path with cwd=work; it should resolve the path first")
+def test_verify_a_relative_build_path(good_build, monkeypatch):
+    monkeypatch.chdir(good_build.parent)
+    code, out, result = run_cli("verify", "BUILD", "-n", "1")
+    assert_clean(code, out, result, EXIT_OK, ["bit-exact"])
+
+
+@pytest.mark.slow
+@pytest.mark.cc
+@pytest.mark.xfail(strict=True, reason="verify -n 0 (and -n -1) builds the C, runs nothing and reports 'every output "
+                   "bit-exact' with exit 0, so a CI job verifying zero inputs passes (cli/codegen.py): a count "
+                   "under 1 is bad input")
+@pytest.mark.parametrize("count", ["0", "-1"])
+def test_verify_needs_at_least_one_input(good_build, count):
+    code, out, result = run_cli("verify", good_build, "-n", count)
+    assert_clean(code, out, result, EXIT_BAD_INPUT, ["-n"])
+
+
+def test_verify_not_a_build(tmp_path):
+    code, out, result = run_cli("verify", tmp_path)
+    assert_clean(code, out, result, EXIT_BAD_INPUT, [str(tmp_path), "gideon-deploy compile"])
+
+
+@pytest.fixture(scope="module")
+def qdq_model(models, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("qdq") / "good.qdq.onnx"
+    code, text, result = run_cli("quantize", models["good"], "-o", out, "--quiet", "--samples", "2")
+    assert_clean(code, text, result, EXIT_OK, [])
+    return out
+
+
+def _npy(folder: Path, name: str, array: np.ndarray) -> Path:
+    np.save(folder / name, array)
+    return folder / name
+
+
+def test_run_bad_inputs(qdq_model, tmp_path):
+    out = tmp_path / "r.npz"
+    wrong = _npy(tmp_path, "wrong.npy", np.zeros((1, 3, 32, 32), np.float32))
+    code, text, result = run_cli("run", qdq_model, "--input", wrong, "-o", out)
+    assert_clean(code, text, result, EXIT_BAD_INPUT, ["wrong.npy", "(1, 3, 32, 32)", "(1, 1, 32, 32)"])
+    garbage = tmp_path / "garbage.npy"
+    garbage.write_bytes(b"not numpy")
+    code, text, result = run_cli("run", qdq_model, "--input", garbage, "-o", out)
+    assert_clean(code, text, result, EXIT_BAD_INPUT, ["garbage.npy"])
+    code, text, result = run_cli("run", qdq_model, "--input", wrong, "-o", tmp_path / "no_such_folder" / "r.npz")
+    assert code == EXIT_BAD_INPUT and "Traceback" not in text
+    assert not out.exists()
+
+
+@pytest.mark.xfail(strict=True, reason="run --input with a NaN/inf array runs and exits 0 (NaN quantizes to "
+                   "some int8 value); calibration and verify --inputs reject such arrays (interp/run.py or "
+                   "cli/run.py should too)")
+def test_run_rejects_nan_input(qdq_model, tmp_path):
+    bad = np.zeros((1, 1, 32, 32), np.float32)
+    bad[0, 0, 5, 5] = np.nan
+    path = _npy(tmp_path, "nan.npy", bad)
+    code, text, result = run_cli("run", qdq_model, "--input", path, "-o", tmp_path / "r.npz")
+    assert_clean(code, text, result, EXIT_BAD_INPUT, ["nan.npy", "NaN"])
