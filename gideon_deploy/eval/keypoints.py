@@ -55,7 +55,8 @@ Descriptor sampling at keypoint (x, y) (integer pixel coordinates)
       columns ``x0 = clamp(i0)``, ``x1 = clamp(i0 + 1)`` to [0, Wc - 1], weights
       ``2c - f`` and ``f``; likewise rows. The accumulator is
       ``acc = wy0*wx0*D[y0,x0] + wy0*wx1*D[y0,x1] + wy1*wx0*D[y1,x0] + wy1*wx1*D[y1,x1]``
-      in that order (int32 for integer maps, float64 for float maps).
+      in that order (exact integers for integer maps: |acc| <= 256 * 255 fits int32;
+      float64 for float maps).
       Clamping equals zero padding once the vector is renormalised.
     - dense maps (ALIKE style, D x H x W): ``acc = D[:, y, x]``.
     - renormalisation: ``ss = acc_0^2 + acc_1^2 + ...`` summed sequentially over
