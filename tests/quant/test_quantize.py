@@ -170,3 +170,26 @@ def test_bias_correction_removes_the_mean_weight_error():
     # E[y_int8] = W_q . mean + b' equals the float E[y] = W . mean + b
     assert math.isclose(float((w_real.reshape(2) @ mean_x) + b[0]), float(w.reshape(2) @ mean_x + 1.0), rel_tol=1e-12)
     assert corrected_bias(op, w, w_real, np.array([1.0]), None)[0] == 1.0
+
+
+def test_push_scale_through_relu_is_exact():
+    from gideon_deploy.frontend import run_float
+    from gideon_deploy.quant.prefold import push_scale_through_relu
+
+    rng = np.random.default_rng(3)
+    w1 = rng.normal(0, 1, (3, 1, 3, 3)).astype(np.float32)
+    w2 = rng.normal(0, 1, (2, 3, 1, 1)).astype(np.float32)
+    t = {"x": Tensor("x", (1, 1, 5, 5)), "r": Tensor("r", (1, 3, 5, 5)), "a": Tensor("a", (1, 3, 5, 5)),
+         "y": Tensor("y", (1, 2, 5, 5)), "w1": Tensor("w1", w1.shape, data=w1), "b1": Tensor("b1", (3,), data=np.ones(3, np.float32)),
+         "w2": Tensor("w2", w2.shape, data=w2), "b2": Tensor("b2", (2,), data=np.zeros(2, np.float32)),
+         "s": Tensor("s", (3,), data=np.array([0.5, 2.0, 8.0], np.float32)),
+         "t": Tensor("t", (3,), data=np.array([-1.0, 0.5, 3.0], np.float32))}
+    conv = {"group": 1, "kernel_shape": [3, 3], "pads": [1, 1, 1, 1], "strides": [1, 1], "dilations": [1, 1]}
+    g = Graph(t, (Op("Conv", "c1", ("x", "w1", "b1"), ("r",), {**conv, "clamp": (0.0, math.inf), "act": "Relu"}),
+                  Op("Affine", "bn", ("r", "s", "t"), ("a",), {"axis": 1}),
+                  Op("Conv", "c2", ("a", "w2", "b2"), ("y",), {**conv, "kernel_shape": [1, 1], "pads": [0, 0, 0, 0]})),
+              ("x",), ("y",)).verify()
+    pushed = push_scale_through_relu(g)
+    assert [op.kind for op in pushed.ops] == ["Conv", "Conv"]
+    x = {"x": rng.normal(0, 1, (1, 1, 5, 5)).astype(np.float32)}
+    np.testing.assert_allclose(run_float(pushed, x)["y"], run_float(g, x)["y"], rtol=1e-5, atol=1e-5)
