@@ -286,11 +286,12 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInputError(f"output {out}: cannot create {out.parent} ({exc.strerror})") from None
-    tmp = Path(tempfile.mkdtemp(prefix=f"gideon-build-{out.name}-"))   # the system temp folder
     dump = Path(dump_ir) if dump_ir is not None else None
     if dump is not None:
         dump.mkdir(parents=True, exist_ok=True)
-    b = Build(model=Path(model), out=tmp, target=load_target(target) if not isinstance(target, Target) else target,
+    target = load_target(target) if not isinstance(target, Target) else target
+    tmp = Path(tempfile.mkdtemp(prefix=f"gideon-build-{out.name}-"))   # the system temp folder
+    b = Build(model=Path(model), out=tmp, target=target,
               input_shapes=input_shapes, calibration=Path(calibration) if calibration else None,
               samples=samples, observer=observer, tile=tile, profile=profile, budgets=dict(budgets or {}),
               dump_ir=dump, verify_on=verify_on, log=log)

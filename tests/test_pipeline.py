@@ -128,3 +128,12 @@ def test_compile_opens_no_network_connection_and_writes_nothing_in_cwd(small_gid
     pipeline.compile_model(small_gideon, tmp_path / "build", samples=2, log=lambda s: None)
     assert list(cwd.iterdir()) == []
     assert sorted(p.name for p in tmp_path.iterdir()) == ["build", "cwd"]
+
+
+def test_an_early_error_leaves_no_temporary_folder(small_gideon, tmp_path):
+    from gideon_deploy.errors import BadInputError
+
+    out = tmp_path / "build_unknown_target"
+    with pytest.raises(BadInputError, match="unknown target"):
+        pipeline.compile_model(small_gideon, out, target="stm32h7", log=lambda s: None)
+    assert not list(Path(tempfile.gettempdir()).glob(f"gideon-build-{out.name}-*"))
