@@ -538,9 +538,6 @@ def test_run_bad_inputs(qdq_model, tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.xfail(strict=True, reason="run --input with a NaN/inf array runs and exits 0 (NaN quantizes to "
-                   "some int8 value); calibration and verify --inputs reject such arrays (interp/run.py or "
-                   "cli/run.py should too)")
 def test_run_rejects_nan_input(qdq_model, tmp_path):
     bad = np.zeros((1, 1, 32, 32), np.float32)
     bad[0, 0, 5, 5] = np.nan

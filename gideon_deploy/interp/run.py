@@ -67,6 +67,9 @@ def read_input(path: str | Path, name: str, shape: tuple[int, ...]) -> np.ndarra
     if tuple(arr.shape) != tuple(shape):
         raise BadInputError(f"input {path} has shape {arr.shape}, model input {name!r} expects {shape} "
                             "(use --input-shape to change the model's)")
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+        bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
+        raise BadInputError(f"input {path} holds {bad} NaN or infinite value(s); give finite numbers")
     return arr
 
 
