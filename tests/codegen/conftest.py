@@ -1,8 +1,6 @@
 """Fixtures of the codegen tests: the tiny model generated once per session."""
 from __future__ import annotations
 
-import pickle
-
 import pytest
 
 from gideon_deploy.frontend.onnx_import import load_proto
@@ -15,7 +13,7 @@ from .tiny import quantize_for_test, tiny_onnx
 
 def tiny_build(out, tile: str = "off", threshold="0.005", h: int = 16, w: int = 24):
     """Generate the tiny model (deterministic: fixed seeds) into ``out`` as `compile` would."""
-    from gideon_deploy.codegen.compile import SPEC_FILE
+    from gideon_deploy.codegen.compile import write_spec
     from gideon_deploy.codegen.emit import generate
     from gideon_deploy.codegen.firmware import write_firmware
     from gideon_deploy.codegen.handoff import write_handoff
@@ -28,8 +26,7 @@ def tiny_build(out, tile: str = "off", threshold="0.005", h: int = 16, w: int = 
                          else float(threshold))
     write_firmware(out, qgraph, plan, target, generated)
     write_handoff(out, qgraph, plan, target)
-    with open(out / SPEC_FILE, "wb") as f:
-        pickle.dump({"qgraph": qgraph, "params": params}, f, protocol=4)
+    write_spec(out, qgraph, params)
     return qgraph, params, plan, generated
 
 
