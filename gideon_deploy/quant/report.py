@@ -14,8 +14,9 @@ summed over all samples (capped at 200 dB when the two agree exactly). Also:
   max|w_c| (float weights, zero channels left out): the paper's "BatchNorm
   collapse" shows as a large spread (flagged above ``spread_threshold``);
 - the ops whose output SQNR is under ``sqnr_threshold_db``;
-- for descriptor outputs (produced by L2Norm): the intra-frame standard
-  deviation of the float and int8 descriptors against 1/sqrt(D) (paper Table 3);
+- for descriptor outputs (produced by L2Norm, or 4-D outputs named "desc*",
+  L2-normalised along the channels first): the intra-frame standard deviation
+  of the float and int8 descriptors against 1/sqrt(D) (paper Table 3);
 - agreement with onnxruntime running the exported QDQ model: its outputs are
   re-quantized with the output's own grid and compared with the interpreter's
   integers (fraction identical, largest difference in LSB).
@@ -89,16 +90,32 @@ class _Accumulator:
         return round(sqnr_db(self.signal[name], self.noise[name]), 3)
 
 
-def descriptor_outputs(qgraph: Graph) -> dict[str, int]:
-    """Graph outputs produced by L2Norm, with their dimension D (the normalised axis)."""
+def descriptor_outputs(qgraph: Graph) -> dict[str, tuple[int, int, bool]]:
+    """Descriptor outputs: {name: (axis, D, normalised_in_model)}.
+
+    An output produced by L2Norm (D = its axis), or a 4-D output whose name
+    contains "desc" (D = channels; the model leaves the L2 normalisation to
+    post-processing, e.g. ALIKE, so the report normalises along axis 1 first).
+    """
     producers = qgraph.producers()
     result = {}
     for name in qgraph.outputs:
         op = producers.get(name)
+        shape = qgraph.tensor(name).shape
         if op is not None and op.kind == "L2Norm":
-            axis = int(op.attrs.get("axis", 1))
-            result[name] = int(qgraph.tensor(name).shape[axis])
+            axis = int(op.attrs.get("axis", 1)) % len(shape)
+            result[name] = (axis, int(shape[axis]), True)
+        elif "desc" in name.lower() and len(shape) == 4:
+            result[name] = (1, int(shape[1]), False)
     return result
+
+
+def descriptor_std(x: np.ndarray, axis: int, normalised: bool) -> float:
+    """Intra-frame standard deviation of L2-normalised descriptors (normalising first if needed)."""
+    x = np.asarray(x, dtype=np.float64)
+    if not normalised:
+        x = x / np.maximum(np.linalg.norm(x, axis=axis, keepdims=True), 1e-12)
+    return float(np.std(x))
 
 
 def build_report(folded: Graph, qgraph: Graph, params: Mapping[str, Any], inputs: Sequence[Mapping[str, np.ndarray]],
@@ -126,8 +143,9 @@ def build_report(folded: Graph, qgraph: Graph, params: Mapping[str, Any], inputs
             deq = dequantize_array(got[n], qgraph.tensor(n).quant)
             acc.add(n, ref[n], deq)
             if n in desc:
-                std_f[n].append(float(np.std(ref[n])))
-                std_q[n].append(float(np.std(deq)))
+                axis, _, normalised = desc[n]
+                std_f[n].append(descriptor_std(ref[n], axis, normalised))
+                std_q[n].append(descriptor_std(deq, axis, normalised))
         if session is not None:
             ort_out = dict(zip([o.name for o in session.get_outputs()],
                                session.run(None, {k: np.asarray(v, np.float32) for k, v in feed.items()})))
@@ -160,9 +178,10 @@ def build_report(folded: Graph, qgraph: Graph, params: Mapping[str, Any], inputs
         "low_sqnr_ops": low,
         "weights": weight_spreads(folded, spread_threshold),
         "spread_threshold": spread_threshold,
-        "descriptors": {n: {"D": d, "expected_std": 1.0 / math.sqrt(d),
+        "descriptors": {n: {"D": d, "expected_std": 1.0 / math.sqrt(d), "normalised_in_model": norm,
                             "float_std": float(np.mean(std_f[n])) if std_f[n] else None,
-                            "int8_std": float(np.mean(std_q[n])) if std_q[n] else None} for n, d in desc.items()},
+                            "int8_std": float(np.mean(std_q[n])) if std_q[n] else None}
+                        for n, (_axis, d, norm) in desc.items()},
     })
     if session is not None:
         report["ort_agreement"] = {"identical_fraction": same / total if total else 1.0,

@@ -32,3 +32,12 @@ def test_weight_spread_flags_collapse():
               "sqnr_threshold_db": 20.0, "samples_evaluated": 0, "low_sqnr_ops": []}
     text = format_report(report)
     assert "conv (400)" in text
+
+
+def test_descriptor_std_normalises_when_the_model_does_not():
+    from gideon_deploy.quant.report import descriptor_std
+
+    x = np.random.default_rng(0).normal(0, 3, (1, 64, 8, 8))
+    assert math.isclose(descriptor_std(x, 1, False), 1 / 8, rel_tol=0.02)
+    unit = x / np.linalg.norm(x, axis=1, keepdims=True)
+    assert math.isclose(descriptor_std(unit, 1, True), descriptor_std(x, 1, False), rel_tol=1e-9)
