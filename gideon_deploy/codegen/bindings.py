@@ -46,6 +46,7 @@ class ConstArray:
     ctype: str
     values: np.ndarray
     comment: str = ""
+    role: str = ""  # the params field it feeds ("weights", "bias", "output_multiplier", ...)
 
     @property
     def nbytes(self) -> int:
@@ -100,7 +101,7 @@ class _Namer:
         if dtype not in C_TYPES:
             raise UnsupportedModelError(f"{self.prefix}: array {suffix} of type {dtype} has no C type")
         name = f"{self.prefix}_{suffix}"
-        self.arrays.append(ConstArray(name, C_TYPES[dtype], values.reshape(-1), comment))
+        self.arrays.append(ConstArray(name, C_TYPES[dtype], values.reshape(-1), comment, role=suffix))
         return name
 
 

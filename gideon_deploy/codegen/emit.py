@@ -87,7 +87,7 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
     arrays = [a for name in plan.order for c in calls[name] for a in c.arrays]
     structs = used_structs([s for name in plan.order for c in calls[name] for s in c.structs], sites)
     tables = [t for name in plan.order for c in calls[name] for t in c.pointer_tables]
-    pools_of = array_pools(qgraph, plan, calls, target)
+    pools_of = array_pools(qgraph, plan, calls, target, arenas)
     ctx = context(qgraph, plan, target, slots, arenas, sites, arrays, structs, tables, layers, pools_of)
     ctx["kp"] = keypoint_config(qgraph, threshold)
     env = environment()
@@ -258,20 +258,53 @@ def whole_call(g: Graph, c: Call, slots: Mapping[str, TensorSlot]) -> list[str]:
     return [resolve(c, g, ins, outs, band)]
 
 
-def array_pools(g: Graph, plan: Any, calls: Mapping[str, list[Call]], target: Any) -> dict[str, str]:
-    """Constant array name -> pool: the pool of its op's weight tensor, else the main weights pool."""
-    counts: dict[str, int] = {}
-    for p in plan.weights.values():
-        counts[p.pool] = counts.get(p.pool, 0) + p.size
-    default = max(sorted(counts), key=lambda k: counts[k]) if counts else default_weights_pool(target)
-    result = {}
+def array_pools(g: Graph, plan: Any, calls: Mapping[str, list[Call]], target: Any,
+                arenas: Mapping[str, int]) -> dict[str, str]:
+    """Constant array name -> pool.
+
+    An op's weight and bias arrays go where the plan placed its weight and bias tensors;
+    everything derived (multipliers, shifts, tables, index arrays) goes to the read-only
+    weights pool (flash), which the plan sized nothing for. When a writable pool would still
+    overflow (the arrays' alignment), its largest arrays move to the read-only pool until
+    arena + arrays fit.
+    """
+    flash = read_only_weights_pool(target) or default_weights_pool(target)
+    result: dict[str, str] = {}
+    sizes: dict[str, int] = {}
     for name in plan.order:
         op = g.op(name)
-        pools = [plan.weights[t].pool for t in op.inputs if t in plan.weights]
+        planned = {role: plan.weights[t].pool for role, t in zip(("input", "weights", "bias"), op.inputs)
+                   if t in plan.weights}
         for c in calls[name]:
             for a in c.arrays:
-                result[a.name] = pools[0] if pools else default
+                pool = planned.get(a.role, flash) if a.role in ("weights", "bias") else flash
+                result[a.name] = pool
+                sizes[a.name] = aligned(a.nbytes, array_alignment(target, pool))
+    for pool in sorted(set(result.values())):
+        if pool == flash:
+            continue
+        room = target.pools[pool].size - arenas.get(pool, 0)
+        mine = sorted((n for n, p in result.items() if p == pool), key=lambda n: (-sizes[n], n))
+        used = sum(sizes[n] for n in mine)
+        while mine and used > room:
+            moved = mine.pop(0)
+            used -= sizes[moved]
+            result[moved] = flash
     return result
+
+
+def read_only_weights_pool(target: Any) -> str | None:
+    pools = [n for n, p in sorted(target.pools.items(), key=lambda kv: kv[1].priority)
+             if p.read_only and p.may_hold("weights")]
+    return pools[0] if pools else None
+
+
+def array_alignment(target: Any, pool: str) -> int:
+    return max(4, int(target.pools[pool].alignment))
+
+
+def aligned(n: int, alignment: int) -> int:
+    return (n + alignment - 1) // alignment * alignment
 
 
 def default_weights_pool(target: Any) -> str:
@@ -298,6 +331,7 @@ def context(g, plan, target, slots, arenas, sites, arrays: list[ConstArray], str
     arena_list = [{"pool": p, "ident": c_ident(p).lower(), "macro": c_ident(p).upper(), "size": s}
                   for p, s in arenas.items()]
     array_list = [{"name": a.name, "ctype": a.ctype, "count": max(1, a.values.size), "pool": pools_of[a.name],
+                   "align": array_alignment(target, pools_of[a.name]),
                    "comment": a.comment or f"{a.name}: {a.values.size} x {a.ctype}",
                    "lines": array_lines(a.values)} for a in arrays]
     pools = [{"macro": c_ident(n).upper(), "base": f"0x{p.base:08X}u", "size": f"{p.size}u"}

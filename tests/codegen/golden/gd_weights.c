@@ -1,20 +1,20 @@
 /* gd_weights.c - constant arrays of "tiny", each placed in the linker section of
- * its memory pool (.gd_weights.<pool>) and aligned to 16 bytes. Generated file. */
+ * its memory pool (.gd_weights.<pool>), aligned to the pool's alignment. Generated file. */
 #include "gd_weights.h"
 #include "gd_section.h"
 
 /* op0_output_multiplier: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op0_output_multiplier[8] = {
     1218403791, 1432156754, 2054498393, 1154722231, 2098658376, 1650098572, 1179158783, 1239508391,
 };
 /* op0_output_shift: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op0_output_shift[8] = {
     -8, -9, -9, -8, -9, -9, -8, -8,
 };
 /* op0_weights: 144 x int8_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int8_t op0_weights[144] = {
     7, -7, 35, 6, -29, 20, 71, 52, -38, -69, -34, 2, -127, -12, -68, -40, -30, -17, 38, 97, -12, 127, -62, 33,
     84, 9, -69, -86, -43, 20, -94, -19, -15, 50, 20, 33, -42, -8, 51, 97, -82, 98, 87, 51, 17, -20, 94, 127,
@@ -24,42 +24,42 @@ const int8_t op0_weights[144] = {
     44, 48, 4, -81, -8, -43, -76, 14, -31, -55, -56, 14, 19, 71, -1, 56, 75, 62, -127, 66, 18, 23, 20, 21,
 };
 /* op0_bias: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int32_t op0_bias[8] = {
     1484, -2837, -10477, -534, -4335, 7410, -1386, 381,
 };
 /* op3_output_multiplier: 1 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op3_output_multiplier[1] = {
     1356072543,
 };
 /* op3_output_shift: 1 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op3_output_shift[1] = {
     -7,
 };
 /* op3_weights: 8 x int8_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int8_t op3_weights[8] = {
     -97, -38, -79, -70, -114, 81, 34, -127,
 };
 /* op3_bias: 1 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int32_t op3_bias[1] = {
     -1357,
 };
 /* op2_output_multiplier: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op2_output_multiplier[8] = {
     1311090256, 1328323258, 1613089961, 1268819015, 1667459978, 1647748500, 2071235253, 1076030306,
 };
 /* op2_output_shift: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op2_output_shift[8] = {
     -7, -7, -7, -7, -7, -8, -8, -7,
 };
 /* op2_weights: 576 x int8_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int8_t op2_weights[576] = {
     -35, -21, 0, -62, 12, -4, -49, -99, 21, -12, -22, -10, 75, -2, 4, -62, 68, 38, 44, 2, 38, 15, 25, -6,
     -61, 43, -80, -10, -8, -43, 25, -8, -18, 22, -20, 58, 15, -20, -81, -54, 45, -2, -12, 68, -53, -24, -20, 24,
@@ -87,12 +87,12 @@ const int8_t op2_weights[576] = {
     7, 24, 8, -32, -6, 15, -14, -19, 63, -48, -18, -103, 27, 42, 28, 46, 22, 17, 24, -13, 60, -18, -74, 43,
 };
 /* op2_bias: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int32_t op2_bias[8] = {
     2631, -1347, -117, -1007, -425, 104, -2235, -481,
 };
 /* op4_table: 256 x int8_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int8_t op4_table[256] = {
     -78, -77, -77, -77, -76, -76, -75, -75, -75, -74, -74, -73, -73, -72, -72, -72, -71, -71, -70, -70, -69, -69, -68, -68,
     -67, -67, -66, -66, -66, -65, -65, -64, -64, -63, -63, -62, -62, -61, -61, -60, -59, -59, -58, -58, -57, -57, -56, -56,
@@ -107,45 +107,45 @@ const int8_t op4_table[256] = {
     111, 112, 113, 114, 115, 116, 117, 118, 119, 121, 122, 123, 124, 125, 126, 127,
 };
 /* op5_output_multiplier: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op5_output_multiplier[8] = {
     1983421049, 1302479329, 1156770605, 1351026462, 1893948102, 1410927479, 1608995181, 1872624306,
 };
 /* op5_output_shift: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op5_output_shift[8] = {
     -8, -7, -7, -7, -8, -8, -9, -8,
 };
 /* op5_weights: 72 x int8_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int8_t op5_weights[72] = {
     -47, -48, -101, 53, -28, 33, 37, 96, -127, 93, 68, 31, 127, 11, 44, -39, 60, 9, -27, 127, -18, 1, -12, -45,
     32, 44, 21, -121, 52, -18, -62, 31, 29, -54, 127, -62, -127, -85, 104, -13, -27, -5, -44, -51, -47, 70, 100, -104,
     24, 78, -106, -49, -102, -127, 18, -127, 109, -5, 71, -50, -110, -16, -1, -52, 32, 55, 12, 127, -47, 39, -30, 17,
 };
 /* op5_bias: 8 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int32_t op5_bias[8] = {
     -1313, 1343, 239, 1384, -2097, -1097, -3480, -891,
 };
 /* op7_output_multiplier: 4 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op7_output_multiplier[4] = {
     1403265235, 1541403036, 1732072458, 1871593885,
 };
 /* op7_output_shift: 4 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
 const int32_t op7_output_shift[4] = {
     -8, -8, -7, -8,
 };
 /* op7_weights: 32 x int8_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int8_t op7_weights[32] = {
     -97, -17, -2, -6, -78, 26, 123, -127, 0, -9, 60, -8, -2, -127, 3, -118, 29, -6, 2, -51, 46, 39, 49, 127,
     -6, 127, -13, 42, 39, 28, 69, -32,
 };
 /* op7_bias: 4 x int32_t */
-GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(16)
+GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
 const int32_t op7_bias[4] = {
     76, 908, 1319, -1176,
 };

@@ -48,8 +48,12 @@ SECTIONS
         __bss_end__ = .;
     } > cpuRAM1
     .gd_weights.npuRAM : {
-        . = ALIGN(16);
+        . = ALIGN(8);
         KEEP(*(.gd_weights.npuRAM))
     } > npuRAM
+    .gd_weights.octoFlash : {
+        . = ALIGN(8);
+        KEEP(*(.gd_weights.octoFlash))
+    } > octoFlash
     __stack_top__ = ORIGIN(cpuRAM1) + LENGTH(cpuRAM1);
 }
