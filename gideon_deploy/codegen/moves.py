@@ -75,6 +75,8 @@ def bind_move(g: Graph, op: Op, p: MoveParams, namer: _Namer) -> list[Call]:
             calls += requant_call(op, namer, p.requant[j], int(math.prod(shape)), j)
             begin += size
         return calls
+    elif kind == "pad":
+        calls = [pad_call(op, namer, p, in_shape, out_shape, strides)]
     elif kind == "depth_to_space":
         if len(in_shape) != 4 or in_shape[0] != 1:
             raise UnsupportedModelError(f"op {op.name!r}: DepthToSpace needs a 1xCxHxW input")
@@ -100,3 +102,40 @@ def bind_gather(op: Op, namer: _Namer, p: MoveParams, in_shape, strides) -> list
                                     "dimension has no C kernel yet")
     return [gather_call(op, namer, f"{j}", block, strides, int(i) * strides[p.axis], j * inner)
             for j, i in enumerate(idx)]
+
+
+def pad_index(n: int, begin: int, end: int, mode: str) -> np.ndarray:
+    """Source index per output position of one dimension (-1 = padding), as interp's pad."""
+    crop0, crop1 = max(-begin, 0), max(-end, 0)
+    size = n - crop0 - crop1
+    i = np.arange(size + max(begin, 0) + max(end, 0)) - max(begin, 0)
+    inside = (i >= 0) & (i < size)
+    if mode == "edge":
+        src = np.clip(i, 0, size - 1)
+    elif mode == "reflect" and size > 1:
+        period = 2 * (size - 1)
+        m = np.mod(i, period)
+        src = np.where(m > size - 1, period - m, m)
+    elif mode == "reflect":
+        src = np.zeros_like(i)
+    else:
+        src = np.where(inside, i, -1 - crop0)
+    return (src + crop0).astype(np.int32)
+
+
+def pad_call(op: Op, namer: _Namer, p: MoveParams, in_shape, out_shape, strides) -> Call:
+    rank = len(in_shape)
+    if rank > 4:
+        raise UnsupportedModelError(f"op {op.name!r}: Pad of a rank-{rank} tensor")
+    full_in = (1,) * (4 - rank) + tuple(in_shape)
+    pads = [0] * (4 - rank) + list(p.pads[:rank]) + [0] * (4 - rank) + list(p.pads[rank:])
+    maps = [pad_index(full_in[i], pads[i], pads[4 + i], p.pad_mode) for i in range(4)]
+    index = namer.array("pad_index", np.concatenate(maps))
+    full_strides = [0] * (4 - rank) + list(strides)
+    fields = [("out_shape", c_list([m.size for m in maps])), ("in_strides", c_list(full_strides)),
+              ("index", index), ("pad_value", c_int(p.pad_value))]
+    row_local = p.pad_mode == "constant" and rank == 4 and in_shape[0] == 1
+    return Call(op.name, op.kind, "gd_pad_s8", ["&{p}", "{t:0}", "{o:0}"],
+                structs=[Struct("gd_pad_params_t", f"{namer.prefix}_p", fields)],
+                reads=[op.inputs[0]], writes=[op.outputs[0]],
+                rows_function="gd_pad_rows_s8" if row_local else None, rows_args=["&{p}", "{rows}", "{t:0}", "{o:0}"])

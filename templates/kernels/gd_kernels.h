@@ -161,6 +161,14 @@ typedef struct {
     int32_t c0, c_step, x0, x_step, in_w;
 } gd_slice_params_t;
 
+/* Pad (constant, edge, reflect; negative pads crop): per output dimension a source index, -1 for
+ * a padded position (Python computes the maps from the ONNX pads and mode). */
+typedef struct {
+    int32_t out_shape[4], in_strides[4];
+    const int32_t *index;  /* out_shape[0] + .. + out_shape[3] entries, dimension after dimension */
+    int32_t pad_value;
+} gd_pad_params_t;
+
 typedef struct {
     int32_t out_c, in_h, in_w, blocksize, crd;  /* crd: mode CRD (else DCR, ONNX's default) */
 } gd_depth_to_space_params_t;
@@ -186,6 +194,8 @@ void gd_reduce_s8(const gd_reduce_params_t *p, const int8_t *input, int8_t *outp
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
 void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const int8_t *input, int8_t *output);
+void gd_pad_s8(const gd_pad_params_t *p, const int8_t *input, int8_t *output);
+void gd_pad_rows_s8(const gd_pad_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output);
 
 /* The same kernels on row bands (tiled segments), see gd_rows_t. */
 void gd_add_rows_s8(const gd_add_params_t *p, const gd_rows_t *r, const int8_t *input1, const int8_t *input2, int8_t *output);

@@ -77,3 +77,22 @@ void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const int8_t *inp
         }
     }
 }
+
+void gd_pad_s8(const gd_pad_params_t *p, const int8_t *input, int8_t *output)
+{
+    const int32_t *i0 = p->index, *i1 = i0 + p->out_shape[0], *i2 = i1 + p->out_shape[1], *i3 = i2 + p->out_shape[2];
+    int32_t a, b, c, d;
+    size_t o = 0;
+    for (a = 0; a < p->out_shape[0]; ++a) {
+        for (b = 0; b < p->out_shape[1]; ++b) {
+            for (c = 0; c < p->out_shape[2]; ++c) {
+                for (d = 0; d < p->out_shape[3]; ++d) {
+                    const int inside = i0[a] >= 0 && i1[b] >= 0 && i2[c] >= 0 && i3[d] >= 0;
+                    output[o++] = inside ? input[i0[a] * p->in_strides[0] + i1[b] * p->in_strides[1] +
+                                                 i2[c] * p->in_strides[2] + i3[d] * p->in_strides[3]]
+                                         : (int8_t)p->pad_value;
+                }
+            }
+        }
+    }
+}

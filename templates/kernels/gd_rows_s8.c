@@ -176,3 +176,22 @@ void gd_slice_rows_s8(const gd_slice_params_t *p, const gd_rows_t *r, const int8
         }
     }
 }
+
+/* Constant Pad of a batch-1 NCHW tensor on row bands: the row map is index[H] (-1 = padding). */
+void gd_pad_rows_s8(const gd_pad_params_t *p, const gd_rows_t *r, const int8_t *input, int8_t *output)
+{
+    const int32_t *i1 = p->index + p->out_shape[0], *i2 = i1 + p->out_shape[1], *i3 = i2 + p->out_shape[2];
+    const int32_t in_w = p->in_strides[2];
+    int32_t c, y, x;
+    for (c = 0; c < r->channels; ++c) {
+        for (y = r->row_begin; y < r->row_end; ++y) {
+            for (x = 0; x < r->width; ++x) {
+                int8_t v = (int8_t)p->pad_value;
+                if (i1[c] >= 0 && i2[y] >= 0 && i3[x] >= 0) {
+                    v = input[((size_t)i1[c] * (size_t)r->in_rows[0] + (size_t)(i2[y] % r->in_rows[0])) * (size_t)in_w + (size_t)i3[x]];
+                }
+                output[out_at(r, c, y, x)] = v;
+            }
+        }
+    }
+}

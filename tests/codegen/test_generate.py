@@ -102,3 +102,19 @@ def test_call_sites_commented(tiny_untiled):
     text = (out / "gd_model.c").read_text()
     for op in qgraph.ops:
         assert re.search(rf"/\* op {re.escape(op.name)} \({op.kind}\): \d+ MACs", text), op.name
+
+
+@pytest.mark.parametrize("mode", ["constant", "edge", "reflect"])
+@pytest.mark.parametrize("begin,end", [(2, 3), (-1, 2), (3, -2), (-2, -1), (5, 6), (0, 0)])
+def test_pad_index_maps_equal_the_interpreter(mode, begin, end):
+    """The per-dimension source maps of gd_pad_s8, crops and wide reflections included."""
+    import numpy as np
+
+    from gideon_deploy.codegen.moves import pad_index
+    from gideon_deploy.interp._kernels import pad
+    from gideon_deploy.intparams import MoveParams
+
+    x = np.random.default_rng(0).integers(-100, 100, 7).astype(np.int8)
+    want = pad(x, MoveParams(kind="pad", requant=(), pads=(begin, end), pad_mode=mode, pad_value=99))
+    idx = pad_index(7, begin, end, mode)
+    np.testing.assert_array_equal(np.where(idx >= 0, x[np.maximum(idx, 0)], 99), want)

@@ -256,7 +256,8 @@ def test_concat(kernels, channels, spreads, seed):
 
 
 @SETTINGS
-@given(st.sampled_from(["slice_c", "slice_w", "slice_step", "transpose", "d2s_dcr", "d2s_crd", "gather", "reshape"]),
+@given(st.sampled_from(["slice_c", "slice_w", "slice_step", "transpose", "d2s_dcr", "d2s_crd", "gather", "reshape",
+                        "pad_constant", "pad_edge", "pad_reflect"]),
        st.integers(0, 2 ** 16))
 def test_moves(kernels, kind, seed):
     inits, attrs = [], {}
@@ -275,6 +276,11 @@ def test_moves(kernels, kind, seed):
         node = helper.make_node("Transpose", ["x"], ["y"], perm=[0, 2, 3, 1])
     elif kind.startswith("d2s"):
         node = helper.make_node("DepthToSpace", ["x"], ["y"], blocksize=2, mode=kind[-3:].upper())
+    elif kind.startswith("pad"):
+        const("pads", [0, 1, 2, 1, 0, 0, 1, 3])  # the front end takes non-negative pads only
+        inits.append(numpy_helper.from_array(np.array(0.75, np.float32), "cval"))
+        mode = kind[4:]
+        node = helper.make_node("Pad", ["x", "pads"] + (["cval"] if mode == "constant" else []), ["y"], mode=mode)
     elif kind == "gather":
         const("idx", [5, 0, 2])
         node = helper.make_node("Gather", ["x", "idx"], ["y"], axis=1)
