@@ -181,8 +181,11 @@ def activation_input(g: Graph, op: Op) -> str:
 # ---- the families ---------------------------------------------------------
 
 def bind_conv(g: Graph, op: Op, p: ConvParams, namer: _Namer) -> Call:
+    if p.kind == "fully_connected":
+        return bind_fully_connected(g, op, p, namer)
     if p.kind not in ("conv", "depthwise"):
-        raise UnsupportedModelError(f"op {op.name!r}: {p.kind} has no C kernel yet (conv and depthwise do)")
+        raise UnsupportedModelError(f"op {op.name!r}: {p.kind} has no C kernel yet (conv, depthwise and "
+                                    "fully connected do)")
     x = activation_input(g, op)
     n, c, h, w = nchw(g.tensor(x).shape)
     _, oc, oh, ow = nchw(g.tensor(op.outputs[0]).shape)
@@ -199,6 +202,17 @@ def bind_conv(g: Graph, op: Op, p: ConvParams, namer: _Namer) -> Call:
                 structs=[Struct("gd_conv_params_t", f"{namer.prefix}_p", fields)],
                 reads=[x], writes=[op.outputs[0]], macs=macs,
                 banded=len(g.tensor(x).shape) == 4 and len(g.tensor(op.outputs[0]).shape) == 4)
+
+
+def bind_fully_connected(g: Graph, op: Op, p: ConvParams, namer: _Namer) -> Call:
+    x = activation_input(g, op)
+    n, k = p.weights.shape
+    rows = g.tensor(x).size // k
+    fields = [("in_c", c_int(k)), ("in_h", c_int(rows)), ("in_w", "1"), ("out_c", c_int(n)), ("out_h", c_int(rows)),
+              ("out_w", "1"), ("kernel_h", "1"), ("kernel_w", "1")] + struct_fields(p, namer, "")
+    return Call(op.name, op.kind, "gd_fully_connected_s8", ["&{p}", f"{{t:{op.inputs.index(x)}}}", "{o:0}"],
+                structs=[Struct("gd_conv_params_t", f"{namer.prefix}_p", fields)],
+                reads=[x], writes=[op.outputs[0]], macs=rows * n * k)
 
 
 def bind_binary(g: Graph, op: Op, p: AddParams | MulParams | MinMaxParams, namer: _Namer) -> Call:

@@ -83,3 +83,23 @@ void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *
         }
     }
 }
+
+/* Fully connected (Gemm / MatMul with a constant operand): x is [rows][in_c], weights
+ * [out_c][in_c]; y[r][n] = clamp(requantize(bias[n] + sum_k (x[r][k] + input_offset) w[n][k],
+ * output_multiplier[n], output_shift[n]) + output_offset). rows travels in in_h. */
+void gd_fully_connected_s8(const gd_conv_params_t *p, const int8_t *input, int8_t *output)
+{
+    int32_t r, n, k;
+    for (r = 0; r < p->in_h; ++r) {
+        const int8_t *x = input + (size_t)r * (size_t)p->in_c;
+        for (n = 0; n < p->out_c; ++n) {
+            const int8_t *w = p->weights + (size_t)n * (size_t)p->in_c;
+            int32_t acc = p->bias[n], y;  /* fits int32: proved per channel by derive_params */
+            for (k = 0; k < p->in_c; ++k) {
+                acc += ((int32_t)x[k] + p->input_offset) * (int32_t)w[k];
+            }
+            y = gd_requantize(acc, p->output_multiplier[n], p->output_shift[n]) + p->output_offset;
+            output[(size_t)r * (size_t)p->out_c + (size_t)n] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+        }
+    }
+}

@@ -174,6 +174,7 @@ typedef struct {
 } gd_depth_to_space_params_t;
 
 void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
+void gd_fully_connected_s8(const gd_conv_params_t *p, const int8_t *input, int8_t *output);
 void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_minmax_s8(const gd_minmax_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);

@@ -302,3 +302,18 @@ def test_reduce(kernels, kind, axes, keepdims, seed):
     model = make_model([node], [("x", [1, 3, 4, 5])], ["y"], inits)
     model.opset_import[0].version = 18
     check_model(kernels, model, seed)
+
+
+@SETTINGS
+@given(st.sampled_from(["Gemm", "MatMul"]), st.integers(1, 5), st.integers(1, 20), st.integers(1, 12),
+       st.integers(0, 2 ** 16))
+def test_fully_connected(kernels, kind, rows, k, n, seed):
+    rng = np.random.default_rng(seed)
+    if kind == "Gemm":
+        inits = [numpy_helper.from_array(rng.normal(0, 0.5, (n, k)).astype(np.float32), "w"),
+                 numpy_helper.from_array(rng.normal(0, 0.2, n).astype(np.float32), "b")]
+        node = helper.make_node("Gemm", ["x", "w", "b"], ["y"], transB=1)
+    else:
+        inits = [numpy_helper.from_array(rng.normal(0, 0.5, (k, n)).astype(np.float32), "w")]
+        node = helper.make_node("MatMul", ["x", "w"], ["y"])
+    check_model(kernels, make_model([node], [("x", [rows, k])], ["y"], inits), seed)
