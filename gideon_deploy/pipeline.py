@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 import shutil
 import tempfile
 import time
@@ -116,6 +115,7 @@ class Build:
     estimate: Any = None
     generated: Any = None
     verification: dict | None = None
+    sizes: dict | None = None
     seconds: dict[str, float] = field(default_factory=dict)
 
 
@@ -190,7 +190,7 @@ def stage_estimate(b: Build) -> None:
 
 
 def stage_codegen(b: Build) -> None:
-    from .codegen.compile import SPEC_FILE
+    from .codegen.compile import write_size_report, write_spec
     from .codegen.emit import generate
     from .codegen.firmware import write_firmware
     from .codegen.handoff import write_handoff
@@ -199,8 +199,8 @@ def stage_codegen(b: Build) -> None:
     b.generated = generate(b.qgraph, b.params, b.plan, b.target, b.out, cost)
     write_firmware(b.out, b.qgraph, b.plan, b.target, b.generated)
     write_handoff(b.out, b.qgraph, b.plan, b.target)
-    with open(b.out / SPEC_FILE, "wb") as f:
-        pickle.dump({"qgraph": b.qgraph, "params": b.params}, f, protocol=4)
+    write_spec(b.out, b.qgraph, b.params)
+    b.sizes = write_size_report(b.out, b.generated.arenas).get("sizes")
 
 
 def stage_verify(b: Build) -> None:
@@ -212,7 +212,8 @@ def stage_verify(b: Build) -> None:
         report = verify_build(b.out, on=b.verify_on)
     finally:
         shutil.rmtree(b.out / "verify", ignore_errors=True)   # build products, not outputs
-    b.verification = {"on": b.verify_on, "identical": True, "inputs": report.to_json().get("inputs")}
+    b.verification = {"on": b.verify_on, "identical": True, "samples": report.samples,
+                      "input_source": report.input_source}
 
 
 STAGES: list[tuple[str, Callable[[Build], None]]] = [
@@ -240,6 +241,8 @@ def summary_of(b: Build) -> dict[str, Any]:
         finite = [v for v in outs.values() if v is not None]
         s["outputs_sqnr_db"] = outs
         s["worst_sqnr_db"] = min(finite) if finite else None
+    if b.sizes:
+        s["code_size_bytes"] = dict(sorted(b.sizes.items()))
     s["verification"] = b.verification or {"identical": None, "note": "not run (pass --verify)"}
     return s
 
@@ -256,6 +259,8 @@ def format_summary(s: Mapping[str, Any]) -> str:
     if "latency_ms" in s:
         rows.append(("latency", f"{s['latency_ms']:.3f} ms ({s['fps']:.1f} fps, {s['profile']})"))
         rows.append(("energy", f"{s['energy_mj']:.3f} mJ per inference"))
+    if s.get("code_size_bytes"):
+        rows.append(("code size (ARM)", ", ".join(f"{k} {v:,} B" for k, v in s["code_size_bytes"].items())))
     if s.get("worst_sqnr_db") is not None:
         rows.append(("worst output SQNR", f"{s['worst_sqnr_db']:.1f} dB"))
     v = s["verification"]

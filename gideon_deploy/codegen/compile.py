@@ -42,15 +42,20 @@ def load_spec(build: Path) -> tuple[Graph, dict[str, Any]]:
 def write_size_report(out: Path, arenas: Mapping[str, int]) -> dict[str, Any]:
     """Build the STM32N6 stub, write BUILD/size_report.json (text/rodata/data/bss, arena check).
 
+    The ELF is linked in a scratch folder and not kept: its map file and debug
+    sections name the folder, and BUILD must be byte-identical from run to run.
     {} when arm-none-eabi-gcc is not installed (generating C does not need it).
     """
+    import tempfile
+
     from . import build as B
 
     if shutil.which("arm-none-eabi-gcc") is None:
         return {}
-    elf = B.build_stm32n6(out, out / "firmware" / "stm32n6" / "model.elf")
-    report = {"elf": str(elf.relative_to(out)), "sizes": B.size_report(elf),
-              "arena_problems": B.check_arenas(elf, arenas, 0), "arenas": dict(arenas)}
+    with tempfile.TemporaryDirectory(prefix="gideon-size-") as scratch:
+        elf = B.build_stm32n6(out, Path(scratch) / "model.elf")
+        report = {"sizes": B.size_report(elf), "arena_problems": B.check_arenas(elf, arenas, 0),
+                  "arenas": dict(arenas)}
     (out / "size_report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
     if report["arena_problems"]:
         raise InternalError("; ".join(report["arena_problems"]))
