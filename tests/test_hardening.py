@@ -486,9 +486,6 @@ def good_build(models, tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 @pytest.mark.cc
-@pytest.mark.xfail(strict=True, reason="verify BUILD with a relative BUILD path ends in 'internal error: "
-                   "FileNotFoundError: BUILD/verify/host_runner' (exit 1): codegen/build.py run_host runs the "
-                   "relative exe path with cwd=work; it should resolve the path first")
 def test_verify_a_relative_build_path(good_build, monkeypatch):
     monkeypatch.chdir(good_build.parent)
     code, out, result = run_cli("verify", "BUILD", "-n", "1")
@@ -497,9 +494,6 @@ def test_verify_a_relative_build_path(good_build, monkeypatch):
 
 @pytest.mark.slow
 @pytest.mark.cc
-@pytest.mark.xfail(strict=True, reason="verify -n 0 (and -n -1) builds the C, runs nothing and reports 'every output "
-                   "bit-exact' with exit 0, so a CI job verifying zero inputs passes (cli/codegen.py): a count "
-                   "under 1 is bad input")
 @pytest.mark.parametrize("count", ["0", "-1"])
 def test_verify_needs_at_least_one_input(good_build, count):
     code, out, result = run_cli("verify", good_build, "-n", count)

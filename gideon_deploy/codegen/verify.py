@@ -139,7 +139,9 @@ def ort_distance(build: Path, qgraph: Graph, samples: list[list[np.ndarray]], re
 def verify_build(build: str | Path, on: str = "host", inputs: str | Path | None = None,
                  count: int = 3, layers: bool = False, seed: int = 0) -> Report:
     """Build, run and compare; raises VerificationMismatchError at the first difference."""
-    build = Path(build)
+    build = Path(build).resolve()
+    if count < 1:
+        raise BadInputError(f"-n/--count {count}: verify needs at least one input (e.g. -n 3)")
     if not (build / "gd_build.json").is_file():
         raise BadInputError(f"{build} is not a gideon-deploy build (no gd_build.json): run `gideon-deploy compile`")
     platforms = {"host": ["host"], "qemu": ["qemu"], "both": ["host", "qemu"]}.get(on)
