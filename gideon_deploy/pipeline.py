@@ -87,6 +87,7 @@ def latency_doc(table: str) -> str:
 # --------------------------------------------------------------------------------------
 
 STOP_POINTS = ("fold", "quantize", "plan", "estimate", "codegen")
+LOW_SQNR_DB = 20.0   # the quantization report's default threshold for naming layers
 
 
 @dataclass
@@ -262,7 +263,9 @@ def format_summary(s: Mapping[str, Any]) -> str:
     if s.get("code_size_bytes"):
         rows.append(("code size (ARM)", ", ".join(f"{k} {v:,} B" for k, v in s["code_size_bytes"].items())))
     if s.get("worst_sqnr_db") is not None:
-        rows.append(("worst output SQNR", f"{s['worst_sqnr_db']:.1f} dB"))
+        low = " (LOW: see quant_report.json low_sqnr_ops; try --observer percentile)" \
+            if s["worst_sqnr_db"] < LOW_SQNR_DB else ""
+        rows.append(("worst output SQNR", f"{s['worst_sqnr_db']:.1f} dB{low}"))
     v = s["verification"]
     rows.append(("verification", "bit-exact on " + v["on"] if v.get("identical") else v.get("note", "-")))
     width = max(len(k) for k, _ in rows)
