@@ -241,6 +241,7 @@ def summary_of(b: Build) -> dict[str, Any]:
         outs = {n: o.get("sqnr_db") for n, o in b.quant_report.get("outputs", {}).items()}
         finite = [v for v in outs.values() if v is not None]
         s["outputs_sqnr_db"] = outs
+        s["observer"] = b.observer
         s["worst_sqnr_db"] = min(finite) if finite else None
     if b.sizes:
         s["code_size_bytes"] = dict(sorted(b.sizes.items()))
@@ -263,8 +264,8 @@ def format_summary(s: Mapping[str, Any]) -> str:
     if s.get("code_size_bytes"):
         rows.append(("code size (ARM)", ", ".join(f"{k} {v:,} B" for k, v in s["code_size_bytes"].items())))
     if s.get("worst_sqnr_db") is not None:
-        low = " (LOW: see quant_report.json low_sqnr_ops; try --observer percentile)" \
-            if s["worst_sqnr_db"] < LOW_SQNR_DB else ""
+        hint = "" if s.get("observer") == "percentile" else "; try --observer percentile"
+        low = f" (LOW: see quant_report.json low_sqnr_ops{hint})" if s["worst_sqnr_db"] < LOW_SQNR_DB else ""
         rows.append(("worst output SQNR", f"{s['worst_sqnr_db']:.1f} dB{low}"))
     v = s["verification"]
     rows.append(("verification", "bit-exact on " + v["on"] if v.get("identical") else v.get("note", "-")))
