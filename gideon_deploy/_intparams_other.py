@@ -11,7 +11,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import BadInputError, UnsupportedModelError
-from .fixedpoint import INT32_MAX, quantize_multiplier
+from .fixedpoint import INT32_MAX
 from .intparams import (INV_SCALE_BITS, L2_NORM_FRAC_BITS, RESIZE_WEIGHT_BITS, ConcatParams,
                         GlobalPoolParams, L2NormParams, LutParams, MoveParams, PoolParams, ReduceParams,
                         RequantParams, ResizeParams, SoftmaxParams, activation_bounds,

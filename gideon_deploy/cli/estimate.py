@@ -8,7 +8,8 @@ import click
 
 from .. import pipeline
 from ..target import load_target
-from .options import input_shape_option, parse_input_shapes, write_output
+from ..fileio import write_atomically
+from .options import input_shape_option, parse_input_shapes
 
 
 def format_estimate(est, limit: int | None = None) -> str:
@@ -42,7 +43,7 @@ def estimate_cmd(model, target_name, profile, tile, calib, json_path, input_shap
                f"{plan.spilled_bytes} bytes spilled")
     click.echo(format_estimate(est), nl=False)
     if json_path:
-        write_output(json_path, json.dumps(est.to_json(), indent=2, sort_keys=True) + "\n", "--json")
+        write_atomically(json_path, json.dumps(est.to_json(), indent=2, sort_keys=True) + "\n", "--json")
         click.echo(f"wrote {json_path}")
 
 
@@ -60,10 +61,10 @@ def fit_latency_cmd(target_name, bench, write, loo) -> None:
     click.echo(table, nl=False)
     if write:
         fit_path = Path(target.path).parent / "cost_fit.toml"
-        write_output(fit_path, toml_text)
+        write_atomically(fit_path, toml_text)
         click.echo(f"wrote {fit_path}")
         doc = pipeline.latency_doc_path()
-        write_output(doc, pipeline.latency_doc(table))
+        write_atomically(doc, pipeline.latency_doc(table))
         click.echo(f"wrote {doc}")
 
 

@@ -13,7 +13,8 @@ from ..plan.planner import TILE_MODES, plan_graph
 from ..plan.report import format_report, plan_to_svg
 from ..plan.types import plan_to_json
 from ..target import load_target, parse_size
-from .options import input_shape_option, parse_input_shapes, positive_limit, write_output
+from ..fileio import write_atomically
+from .options import input_shape_option, parse_input_shapes, positive_limit
 
 target_option = click.option("--target", "target_name", default="stm32n6", show_default=True,
                              help="Target name (targets/NAME/target.toml) or path to a target .toml.")
@@ -24,7 +25,7 @@ tile_option = click.option("--tile", type=click.Choice(TILE_MODES), default="aut
 
 
 def _write_json(path: str, data: dict) -> None:
-    write_output(path, json.dumps(data, indent=2, sort_keys=True) + "\n", "--json")
+    write_atomically(path, json.dumps(data, indent=2, sort_keys=True) + "\n", "--json")
 
 
 def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...], calib: str | None):
@@ -51,7 +52,7 @@ def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, calib, inpu
         _write_json(json_path, plan_to_json(plan))
         click.echo(f"wrote {json_path}")
     if svg_path:
-        write_output(svg_path, plan_to_svg(plan, target), "--svg")
+        write_atomically(svg_path, plan_to_svg(plan, target), "--svg")
         click.echo(f"wrote {svg_path}")
 
 

@@ -9,8 +9,6 @@ never leaves a half-written model behind.
 from __future__ import annotations
 
 import collections
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -18,6 +16,7 @@ from typing import Iterable, Mapping
 import numpy as np
 import onnx
 
+from ..fileio import write_atomically
 from ..errors import BadInputError, VerificationMismatchError
 from ..frontend import export_onnx, load_proto, read_model
 from ..ir import Graph
@@ -113,21 +112,3 @@ def compare_outputs(original: onnx.ModelProto, graph: Graph, folded_model: onnx.
         raise VerificationMismatchError("the folded model differs from the original in onnxruntime: "
                                         + "; ".join(bad) + " (rerun with --skip-pass NAME to find the pass)")
     return errors
-
-
-def write_atomically(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same directory and a rename."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; give it a normal file's mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

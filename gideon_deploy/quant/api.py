@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import BadInputError
+from ..fileio import write_atomically
 from ..ir import Graph
 from ..paths import shared_dir
 from .calibrate import calibrate
@@ -54,25 +55,6 @@ def quantize_model(graph: Graph, calib_source: str | Path | None = None, observe
                           sqnr_threshold_db=sqnr_threshold_db, meta=meta)
     report["calibration_seconds"] = round(cal.seconds, 3)
     return qgraph, params, report
-
-
-def write_atomically(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    import os
-    import tempfile
-
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise BadInputError(f"output folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=str(folder))
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def quantize_file(model: str | Path, output: str | Path, calib_source: str | Path | None = None,

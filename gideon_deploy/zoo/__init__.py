@@ -91,10 +91,10 @@ def figures(name: str, **options: Any) -> dict:
 def export(name: str, path: str | Path, *, module=None, adaptive_threshold: float | None = None,
            **options: Any) -> dict:
     """Write zoo model ``name`` as ONNX to ``path`` (atomically); returns its figures."""
-    from .onnx_export import check_output_path, write_atomic
+    from ..fileio import check_output_path, write_atomically
 
     check_output_path(path)
     data, fig = onnx_model(name, module=module, adaptive_threshold=adaptive_threshold, **options)
-    fig["path"] = str(write_atomic(path, data))
+    fig["path"] = str(write_atomically(path, data))
     fig["bytes"] = len(data)
     return fig

@@ -18,15 +18,12 @@ when known (a trained model's detection threshold).
 from __future__ import annotations
 
 import io
-import os
 import warnings
-from pathlib import Path
 
 import onnx
 import torch
 
 from .. import __version__
-from ..errors import BadInputError
 
 OPSET = 17
 INPUT_NAME = "image"
@@ -55,31 +52,3 @@ def onnx_bytes(module: torch.nn.Module, height: int, width: int, metadata: dict[
         proto.metadata_props.add(key=key, value=str(metadata[key]))
     onnx.checker.check_model(proto, full_check=True)
     return proto.SerializeToString(deterministic=True)
-
-
-def check_output_path(path: str | Path) -> Path:
-    """The output path, if a file can be written there (checked before the work starts)."""
-    path = Path(path)
-    if path.is_dir():
-        raise BadInputError(f"-o {path}: is a directory; give a file name such as {path / 'model.onnx'}")
-    if not path.parent.is_dir():
-        raise BadInputError(f"-o {path}: directory {path.parent} does not exist")
-    return path
-
-
-def write_atomic(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` via a temporary file in the same directory and a rename."""
-    path = check_output_path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise BadInputError(f"-o {path}: cannot write ({exc.strerror})") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path

@@ -5,6 +5,9 @@ import os
 
 import onnx
 import pytest
+
+from gideon_deploy import fileio
+from gideon_deploy.errors import BadInputError
 from click.testing import CliRunner
 
 from gideon_deploy.cli import main
@@ -83,8 +86,8 @@ def test_an_interrupted_write_leaves_no_partial_file(tmp_path, monkeypatch):
 
     def fail(src, dst):
         raise OSError("disk full (simulated)")
-    monkeypatch.setattr(_fold_file.os, "replace", fail)
-    with pytest.raises(OSError):
+    monkeypatch.setattr(fileio.os, "replace", fail)
+    with pytest.raises(BadInputError, match="cannot write it"):
         _fold_file.write_atomically(out, b"new contents")
     assert out.read_bytes() == b"previous" and os.listdir(tmp_path) == ["out.onnx"]
 

@@ -8,7 +8,7 @@ import pytest
 
 from gideon_deploy.errors import UnsupportedModelError
 from gideon_deploy.frontend import load_model, load_proto, run_float
-from gideon_deploy.interp.int8 import dequantize_array, quantize_array, run_int8
+from gideon_deploy.interp.int8 import quantize_array, run_int8
 from gideon_deploy.intparams import derive_params
 from gideon_deploy.quant.calibrate import calibrate
 from gideon_deploy.quant.prefold import fold_for_int8

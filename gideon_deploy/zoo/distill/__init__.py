@@ -55,7 +55,7 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
     given) of the cached teacher targets; without either the targets are cached
     in ``gideon-distill-cache`` in the temp directory and nothing is checkpointed.
     """
-    from ..onnx_export import check_output_path, write_atomic
+    from ...fileio import check_output_path, write_atomically
     from ..options import parse_options
     from .teacher import Teacher
     from .train import run_training
@@ -80,7 +80,7 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
                   "steps": summary["steps"], "batch": cfg.batch, "crop": cfg.crop, "seed": cfg.seed,
                   "augs": cfg.augs}
     data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance)
-    fig["path"] = str(write_atomic(output, data))
+    fig["path"] = str(write_atomically(output, data))
     fig["bytes"] = len(data)
     summary["figures"] = fig
     summary["teacher"] = t.path.name

@@ -23,7 +23,7 @@ def pretrained_path() -> Path:
 def export_pretrained(output: str | Path, name: str = "gideon", **options: Any) -> dict:
     import onnx
 
-    from ..onnx_export import check_output_path, write_atomic
+    from ...fileio import check_output_path, write_atomically
     from ..options import parse_options
 
     if name != "gideon":
@@ -44,4 +44,4 @@ def export_pretrained(output: str | Path, name: str = "gideon", **options: Any) 
     check_output_path(output)
     data = src.read_bytes()
     meta = {p.key: p.value for p in onnx.load_from_string(data).metadata_props}
-    return {"path": str(write_atomic(output, data)), "bytes": len(data), "metadata": meta}
+    return {"path": str(write_atomically(output, data)), "bytes": len(data), "metadata": meta}
