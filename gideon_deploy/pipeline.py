@@ -191,16 +191,10 @@ def stage_estimate(b: Build) -> None:
 
 
 def stage_codegen(b: Build) -> None:
-    from .codegen.compile import write_size_report, write_spec
-    from .codegen.emit import generate
-    from .codegen.firmware import write_firmware
-    from .codegen.handoff import write_handoff
+    from .codegen.compile import write_build, write_size_report
 
     cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
-    b.generated = generate(b.qgraph, b.params, b.plan, b.target, b.out, cost)
-    write_firmware(b.out, b.qgraph, b.plan, b.target, b.generated)
-    write_handoff(b.out, b.qgraph, b.plan, b.target)
-    write_spec(b.out, b.qgraph, b.params)
+    b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost)
     b.sizes = write_size_report(b.out, b.generated.arenas).get("sizes")
 
 

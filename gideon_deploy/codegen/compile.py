@@ -25,6 +25,21 @@ from ..ir import Graph
 SPEC_FILE = "gd_spec.pkl"
 
 
+def write_build(out: Path, qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any,
+                cost: Mapping[str, float] | None = None, threshold: float | str | None = None):
+    """Everything generated for a BUILD: the C, the firmware trees, the NPU hand-off, the spec."""
+    from .emit import DEFAULT_THRESHOLD, generate
+    from .firmware import write_firmware
+    from .handoff import write_handoff
+
+    generated = generate(qgraph, params, plan, target, out, cost,
+                         threshold=DEFAULT_THRESHOLD if threshold is None else threshold)
+    write_firmware(out, qgraph, plan, target, generated)
+    write_handoff(out, qgraph, plan, target)
+    write_spec(out, qgraph, params)
+    return generated
+
+
 def write_spec(out: Path, qgraph: Graph, params: Mapping[str, Any]) -> None:
     with open(out / SPEC_FILE, "wb") as f:
         pickle.dump({"qgraph": qgraph, "params": dict(params)}, f, protocol=4)

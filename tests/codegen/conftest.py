@@ -13,20 +13,14 @@ from .tiny import quantize_for_test, tiny_onnx
 
 def tiny_build(out, tile: str = "off", threshold="0.005", h: int = 16, w: int = 24):
     """Generate the tiny model (deterministic: fixed seeds) into ``out`` as `compile` would."""
-    from gideon_deploy.codegen.compile import write_spec
-    from gideon_deploy.codegen.emit import generate
-    from gideon_deploy.codegen.firmware import write_firmware
-    from gideon_deploy.codegen.handoff import write_handoff
+    from gideon_deploy.codegen.compile import write_build
 
     graph = fold_model(load_proto(tiny_onnx(h=h, w=w)))
     qgraph, params = quantize_for_test(graph)
     target = load_target("stm32n6")
     plan = plan_graph(qgraph, target, tile=tile)
-    generated = generate(qgraph, params, plan, target, out, threshold=threshold if threshold == "adaptive"
-                         else float(threshold))
-    write_firmware(out, qgraph, plan, target, generated)
-    write_handoff(out, qgraph, plan, target)
-    write_spec(out, qgraph, params)
+    generated = write_build(out, qgraph, params, plan, target,
+                            threshold=threshold if threshold == "adaptive" else float(threshold))
     return qgraph, params, plan, generated
 
 
