@@ -53,7 +53,20 @@ def normalize_descriptors(raw: torch.Tensor) -> torch.Tensor:
     return F.normalize(raw, p=2.0, dim=1, eps=L2_EPS)
 
 
-class Gideon(nn.Module):
+class KeypointNet(nn.Module):
+    """A detector/descriptor network: forward_train gives logits and descriptors; eval mode, the exported pair."""
+
+    def forward_train(self, image: torch.Tensor) -> GideonOutput:
+        raise NotImplementedError
+
+    def forward(self, image: torch.Tensor):
+        out = self.forward_train(image)
+        if self.training:
+            return out
+        return heatmap_from_logits(out.logits), out.descriptors
+
+
+class Gideon(KeypointNet):
     def __init__(self, opts: GideonOptions):
         super().__init__()
         self.options = opts
@@ -75,12 +88,6 @@ class Gideon(nn.Module):
         logits = self.det_out(self.det_hidden(features))
         raw = self.desc_out(self.desc_hidden(features))
         return GideonOutput(logits, raw, normalize_descriptors(raw))
-
-    def forward(self, image: torch.Tensor):
-        out = self.forward_train(image)
-        if self.training:
-            return out
-        return heatmap_from_logits(out.logits), out.descriptors
 
 
 def build_gideon(opts: GideonOptions) -> Gideon:

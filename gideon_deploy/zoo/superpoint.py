@@ -17,7 +17,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .gideon import GideonOutput, heatmap_from_logits, normalize_descriptors
+from .gideon import GideonOutput, KeypointNet, normalize_descriptors
 from .init import init_convs
 from .options import SuperPointOptions
 
@@ -28,7 +28,7 @@ HEADS = (("convPa", 128, 256, 3), ("convPb", 256, 65, 1), ("convDa", 128, 256, 3
 DESC_DIM = 256
 
 
-class SuperPoint(nn.Module):
+class SuperPoint(KeypointNet):
     def __init__(self, opts: SuperPointOptions):
         super().__init__()
         self.options = opts
@@ -48,12 +48,6 @@ class SuperPoint(nn.Module):
         logits = self.convPb(self.relu(self.convPa(x)))
         raw = self.convDb(self.relu(self.convDa(x)))
         return GideonOutput(logits, raw, normalize_descriptors(raw))
-
-    def forward(self, image: torch.Tensor):
-        out = self.forward_train(image)
-        if self.training:
-            return out
-        return heatmap_from_logits(out.logits), out.descriptors
 
 
 def build_superpoint(opts: SuperPointOptions) -> SuperPoint:
