@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
+import torch  # noqa: E402 - the zoo needs torch; the venv and CI have it
 
 from gideon_deploy.zoo.distill.losses import (  # noqa: E402
     AdaptiveThreshold, UncertaintyWeights, focal_loss, gaussian_soft_labels, relational_kl)
