@@ -14,7 +14,6 @@ from gideon_deploy.errors import EXIT_BAD_INPUT, EXIT_OK, BadInputError
 from gideon_deploy.eval.datasets import read_image
 from tests.conftest import IMAGES, MODELS
 
-import torch  # noqa: E402 - the zoo needs torch; the venv and CI have it
 
 from gideon_deploy.zoo.distill import DistillConfig, distill, export_pretrained, pretrained_path  # noqa: E402
 from gideon_deploy.zoo.distill.augment import augmented_sample  # noqa: E402
