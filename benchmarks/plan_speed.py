@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from gideon_deploy.paths import shared_dir
-from gideon_deploy.plan.load import load_quantized
+from gideon_deploy.pipeline import load_int8
 from gideon_deploy.plan.memory import lower_bound, place
 from gideon_deploy.plan.planner import _Schedule, plan_graph
 from gideon_deploy.target import load_target
@@ -48,7 +48,7 @@ def main() -> int:
     worst = 0.0
     print(f"{'model':<46} {'ops':>4} {'plan s':>7} {'arena B':>11} {'LB B':>11} {'ovh':>7} {'order':>6}")
     for path in models(Path(args.zoo_dir)):
-        g, _ = load_quantized(path)
+        g, _ = load_int8(path)
         times = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()

@@ -16,7 +16,7 @@ import sys
 import time
 
 from gideon_deploy.paths import shared_dir
-from gideon_deploy.plan.load import load_quantized
+from gideon_deploy.pipeline import load_int8
 from gideon_deploy.plan.planner import plan_graph
 from gideon_deploy.target import load_target
 
@@ -35,7 +35,7 @@ def main() -> int:
     for row in rows:
         if args.names and row["name"] not in args.names:
             continue
-        qgraph, _ = load_quantized(bench / "models" / row["onnx_file"])
+        qgraph, _ = load_int8(bench / "models" / row["onnx_file"])
         t0 = time.perf_counter()
         off = plan_graph(qgraph, target, tile="off")
         seconds = time.perf_counter() - t0

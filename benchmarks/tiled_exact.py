@@ -19,7 +19,7 @@ import numpy as np
 from gideon_deploy.interp.int8 import run_int8
 from gideon_deploy.intparams import derive_params
 from gideon_deploy.plan.execute import run_planned
-from gideon_deploy.plan.load import load_quantized
+from gideon_deploy.pipeline import load_int8
 from gideon_deploy.plan.planner import plan_graph
 from gideon_deploy.target import load_target
 
@@ -37,7 +37,7 @@ def main() -> int:
     paths = [Path(p) for p in args.paths] or models(Path(args.zoo_dir))
     failures = 0
     for path in paths:
-        g, _ = load_quantized(path, samples=2)
+        g, _ = load_int8(path, samples=2)
         params = derive_params(g)
         t = g.tensors[g.inputs[0]]
         info = np.iinfo(t.dtype)

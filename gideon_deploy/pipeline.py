@@ -23,16 +23,35 @@ from .cost.model import EpochFeatures, epoch_features
 from .errors import BadInputError, BudgetExceededError
 from .ir import Graph
 from .paths import shared_dir
-from .plan.load import load_quantized
 from .plan.planner import plan_graph
 from .plan.types import Plan
 from .target import Target, format_size, load_target
 
 
+def is_qdq(graph: Graph) -> bool:
+    return any(op.kind in ("QuantizeLinear", "DequantizeLinear") for op in graph.ops)
+
+
 def load_int8(model: str | Path, input_shapes: Mapping[str, tuple[int, ...]] | None = None,
-              calibration: str | Path | None = None) -> tuple[Graph, str]:
-    """The int8 graph of a model: QDQ ONNX imported as is, float ONNX folded and calibrated."""
-    return load_quantized(model, input_shapes, calibration=calibration)
+              calibration: str | Path | None = None, samples: int | None = 8) -> tuple[Graph, str]:
+    """The int8 graph of a model and how it was obtained ("qdq" or "quantized").
+
+    A QDQ ONNX (like the ST model zoo's) is imported with its own scales; a float
+    ONNX is folded for int8 and calibrated on ``calibration`` (default: the
+    built-in real photos), quantize_model's steps without its report: planning
+    and estimating need only the int8 graph.
+    """
+    from . import quant
+    from .frontend import load_model
+    from .quant.prefold import fold_for_int8
+
+    graph = load_model(str(model), input_shapes=input_shapes or None)
+    if is_qdq(graph):
+        return quant.import_qdq(graph), "qdq"
+    folded = fold_for_int8(graph)
+    source = calibration or quant.default_calibration_source()
+    cal = quant.calibrate(folded, source, samples=samples, quiet=True)
+    return quant.quantize_graph(folded, cal.ranges), "quantized"
 
 
 def plan_and_estimate(qgraph: Graph, target: Target, tile: str = "auto", profile: str | None = None):

@@ -6,9 +6,9 @@ import json
 
 import click
 
+from .. import pipeline
 from ..errors import BudgetExceededError, GideonError
 from ..plan.budget import check_budgets
-from ..plan.load import load_quantized
 from ..plan.planner import TILE_MODES, plan_graph
 from ..plan.report import format_report, plan_to_svg
 from ..plan.types import plan_to_json
@@ -30,7 +30,7 @@ def _write_json(path: str, data: dict) -> None:
 
 def _plan(model: str, target_name: str, tile: str, input_shapes: tuple[str, ...], calib: str | None):
     target = load_target(target_name)
-    qgraph, how = load_quantized(model, parse_input_shapes(input_shapes), calibration=calib)
+    qgraph, how = pipeline.load_int8(model, parse_input_shapes(input_shapes), calibration=calib)
     return target, qgraph, how, plan_graph(qgraph, target, tile=tile)
 
 

@@ -4,7 +4,6 @@ Public API:
 
 - ``plan_graph(qgraph, target, tile="auto"|"off"|"on") -> Plan`` (planner.py)
 - ``Plan`` and its parts (types.py), ``plan_to_json(plan)`` with stable keys
-- ``load_quantized(path, input_shapes=None) -> (qgraph, how)`` (load.py)
 - ``check_budgets(plan, limits, latency_ms=None)`` (budget.py)
 - ``execute.run_planned(qgraph, params, plan, inputs)``: the schedule on the int8 interpreter
 - ``tiling.band_schedule(graph, ops, bands)``: the per-band row ranges of a segment
@@ -12,9 +11,8 @@ Public API:
 from __future__ import annotations
 
 from .budget import check_budgets
-from .load import load_quantized
 from .planner import plan_graph
 from .types import Lifetime, Placement, Plan, PoolUsage, Segment, Step, plan_to_json
 
-__all__ = ["Lifetime", "Placement", "Plan", "PoolUsage", "Segment", "Step", "check_budgets", "load_quantized",
-           "plan_graph", "plan_to_json"]
+__all__ = ["Lifetime", "Placement", "Plan", "PoolUsage", "Segment", "Step", "check_budgets", "plan_graph",
+           "plan_to_json"]

@@ -17,7 +17,7 @@ from conftest import MODELS, SHARED
 from gideon_deploy.interp.int8 import run_int8
 from gideon_deploy.intparams import derive_params
 from gideon_deploy.plan.execute import run_planned
-from gideon_deploy.plan.load import load_quantized
+from gideon_deploy.pipeline import load_int8
 from gideon_deploy.plan.planner import _steps_with_segments, plan_graph
 from gideon_deploy.plan.tiling import find_regions, plan_segment
 from gideon_deploy.target import load_target
@@ -122,7 +122,7 @@ def test_hand_built_chain_with_pad_pool_and_residual(target):
 
 @pytest.mark.slow
 def test_st_mobilenet_v2_tiled_bit_exact(target):
-    g, _ = load_quantized(ST / "mobilenet_v2_035_128_fft_food101.onnx")
+    g, _ = load_int8(ST / "mobilenet_v2_035_128_fft_food101.onnx")
     plan = assert_tiled_equals_untiled(g, target, modes=("on",))
     assert plan.activations_peak_bytes < 240 * 1024      # ST's published internal RAM
 
@@ -132,7 +132,7 @@ def test_st_mobilenet_v2_tiled_bit_exact(target):
 def test_shared_models_tiled_bit_exact(target, name, mode):
     # SuperLIMo does not fit untiled (6 MiB), so auto tiles it; ALIKE's full-resolution
     # outputs cannot fit on chip whatever the tiling, so auto leaves it: force the tiling
-    g, _ = load_quantized(MODELS / name, samples=2)
+    g, _ = load_int8(MODELS / name, samples=2)
     assert_tiled_equals_untiled(g, target, modes=(mode,))
 
 
@@ -144,5 +144,5 @@ def test_zoo_models_tiled_bit_exact(target, model, tmp_path):
 
     path = tmp_path / f"{model}.onnx"
     zoo.export(model, path, height=64, width=96)
-    g, _ = load_quantized(path)
+    g, _ = load_int8(path)
     assert_tiled_equals_untiled(g, target)
