@@ -18,6 +18,7 @@ from .intparams import (INV_SCALE_BITS, L2_NORM_FRAC_BITS, RESIZE_WEIGHT_BITS, C
                         activation_quant, headroom, qrange, quantize_value, scale_of,
                         shifted_multiplier, zp_of)
 from .ir import Graph, Op, QuantInfo
+from .opattrs import const_operand as const_input, pad_spec
 from ._intparams_derive import io_quant, operand, pads4, pair
 
 
@@ -29,18 +30,6 @@ def requant_params(op: Op, qi: QuantInfo, qo: QuantInfo) -> RequantParams:
     m, s = shifted_multiplier(scale_of(qi) / scale_of(qo), shift_in)
     return RequantParams(input_offset=-zp_of(qi), left_shift=shift_in, output_offset=zp_of(qo), multiplier=m, shift=s,
                          activation_min=lo, activation_max=hi, identity=same)
-
-
-def const_input(g: Graph, op: Op, index: int, attr: str | None = None) -> np.ndarray | None:
-    """A constant operand: the canonical attr (the front end's form) or ONNX's constant input."""
-    if attr is not None and op.attrs.get(attr) is not None:
-        return np.asarray(op.attrs[attr])
-    if len(op.inputs) <= index or not op.inputs[index]:
-        return None
-    data = g.const(op.inputs[index])
-    if data is None:
-        raise UnsupportedModelError(f"op {op.name!r}: input {op.inputs[index]!r} must be a constant")
-    return np.asarray(data)
 
 
 # ---- data movement -------------------------------------------------------
@@ -82,16 +71,7 @@ def derive_move(g: Graph, op: Op) -> MoveParams:
 
 def derive_pad(g: Graph, op: Op, rq, qi: QuantInfo, out_shape) -> MoveParams:
     rank = len(g.tensor(op.inputs[0]).shape)
-    pads = [int(p) for p in const_input(g, op, 1, "pads")]
-    axes = None if "pads" in op.attrs else const_input(g, op, 3, "axes")
-    if axes is not None:
-        full = [0] * (2 * rank)
-        for i, ax in enumerate(int(v) % rank for v in axes):
-            full[ax], full[ax + rank] = pads[i], pads[i + len(axes)]
-        pads = full
-    value = const_input(g, op, 2, "value")
-    value = float(value.reshape(-1)[0]) if value is not None and value.size else 0.0
-    mode = str(op.attrs.get("mode", "constant"))
+    pads, value, mode = pad_spec(g, op, rank)
     if mode not in ("constant", "reflect", "edge"):
         raise UnsupportedModelError(f"op {op.name!r}: Pad mode {mode!r}")
     if len(pads) != 2 * rank:

@@ -5,28 +5,13 @@ import numpy as np
 
 from ..errors import UnsupportedModelError
 from ..ir import Graph, Op
+from ..opattrs import const_operand as _const, pad_spec
 from ._kernels import depth_to_space, space_to_depth
-
-
-def _const(graph: Graph, op: Op, i: int, attr: str | None = None):
-    if attr is not None and op.attrs.get(attr) is not None:
-        return np.asarray(op.attrs[attr])
-    if len(op.inputs) <= i or not op.inputs[i]:
-        return None
-    return graph.const(op.inputs[i])
 
 
 def pad(graph: Graph, op: Op, x: np.ndarray) -> np.ndarray:
     rank = x.ndim
-    pads = [int(p) for p in _const(graph, op, 1, "pads")]
-    axes = None if "pads" in op.attrs else _const(graph, op, 3, "axes")
-    if axes is not None:
-        full = [0] * (2 * rank)
-        for i, ax in enumerate(int(a) % rank for a in axes):
-            full[ax], full[ax + rank] = pads[i], pads[i + len(axes)]
-        pads = full
-    val = _const(graph, op, 2, "value")
-    val = float(np.asarray(val).reshape(-1)[0]) if val is not None and np.size(val) else 0.0
+    pads, val, _ = pad_spec(graph, op, rank)
     begin, end = pads[:rank], pads[rank:]
     x = x[tuple(slice(max(-b, 0), x.shape[i] - max(-e, 0)) for i, (b, e) in enumerate(zip(begin, end)))]
     widths = [(max(b, 0), max(e, 0)) for b, e in zip(begin, end)]

@@ -128,9 +128,10 @@ def pool(x, op: Op) -> np.ndarray:
 
 
 def resize(graph: Graph, x, op: Op) -> np.ndarray:
-    from ._float_ops import _const
-    scales = _const(graph, op, 1 if op.kind == "Upsample" else 2, "scales")
-    sizes = _const(graph, op, 3, "sizes")
+    from ..opattrs import const_operand
+
+    scales = const_operand(graph, op, 1 if op.kind == "Upsample" else 2, "scales")
+    sizes = const_operand(graph, op, 3, "sizes")
     if sizes is not None and np.size(sizes):
         out_shape = tuple(int(v) for v in np.asarray(sizes).reshape(-1))
     elif scales is not None and np.size(scales):
