@@ -49,6 +49,21 @@ def test_teacher_targets_are_nms_keypoints_and_unit_grid_descriptors():
         t.targets(img[:96])
 
 
+
+def test_kp_threshold_keeps_the_stronger_subset_and_keys_the_cache(photos, tmp_path):
+    img = augmented_sample(read_image(IMAGES / "calib" / "brick.png"), np.random.default_rng(0), (192, 256))
+    low, high = Teacher(TEACHER), Teacher(TEACHER, threshold=0.2)
+    k_low, d_low = low.targets(img)
+    k_high, d_high = high.targets(img)
+    assert 0 < k_high.sum() < k_low.sum() and not (k_high & (1 - k_low)).any()   # a strict subset
+    assert np.array_equal(d_low, d_high)
+    make_pool(low, sorted(photos.iterdir()), [0], 1, 0, tmp_path, "train")
+    make_pool(high, sorted(photos.iterdir()), [0], 1, 0, tmp_path, "train")
+    assert len(list(tmp_path.glob("targets-train-*.npz"))) == 2       # one cache per threshold
+    for bad in (0.0, 1.0, -0.1):
+        with pytest.raises(BadInputError, match="--kp-threshold"):
+            Teacher(TEACHER, threshold=bad)
+
 def test_tiny_distillation_lowers_the_loss(photos, tmp_path):
     t = Teacher(TEACHER)
     cfg = DistillConfig(steps=12, batch=2, crop=64, augs=1, student=dict(TINY))

@@ -72,13 +72,13 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
     cfg.student = options
     if cfg.steps < 1 or cfg.batch < 1:
         raise BadInputError(f"--steps {cfg.steps} / --batch {cfg.batch}: both must be positive")
-    t = Teacher(teacher, heatmap_output, desc_output)
+    t = Teacher(teacher, heatmap_output, desc_output, cfg.kp_threshold)
     folder = None if checkpoint is None else Path(checkpoint)
     targets = Path(cache) if cache is not None else folder or Path(tempfile.gettempdir()) / "gideon-distill-cache"
     trainer, summary = run_training(t, images, cfg, folder, progress, targets)
     provenance = {"teacher": t.path.name, "images": sorted(Path(d).name for d in images),
                   "steps": summary["steps"], "batch": cfg.batch, "crop": cfg.crop, "seed": cfg.seed,
-                  "augs": cfg.augs}
+                  "augs": cfg.augs, "kp_threshold": cfg.kp_threshold}
     data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance)
     fig["path"] = str(write_atomically(output, data))
     fig["bytes"] = len(data)

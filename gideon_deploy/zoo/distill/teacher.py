@@ -7,7 +7,8 @@ score map and full-resolution descriptors); the image is fed as eval feeds it
 for 2-channel ones). Per augmented sample the targets are:
 
 - ``keypoints``: H x W uint8, 1 at the teacher heatmap's NMS survivors (radius 4,
-  eval.keypoints.nms_mask, the post-processing's tie rule) scoring >= 0.005;
+  eval.keypoints.nms_mask, the post-processing's tie rule) scoring >= the
+  threshold (0.005, the paper's, by default; ``--kp-threshold``);
 - ``descriptors``: the teacher descriptors on the student's 1/8 grid, float16,
   L2-normalised. A map of cell c < 8 (ALIKE: c = 1) is average-pooled over
   (8/c) x (8/c) blocks (the mean descriptor of each 8 x 8 cell) and renormalised;
@@ -40,8 +41,12 @@ CACHE_VERSION = 1
 class Teacher:
     """A teacher ONNX model: grey uint8 image (its input size) -> (keypoints, 1/8 descriptors)."""
 
-    def __init__(self, path: str | Path, heatmap_output: str | None = None, desc_output: str | None = None):
+    def __init__(self, path: str | Path, heatmap_output: str | None = None, desc_output: str | None = None,
+                 threshold: float = DETECTION_THRESHOLD):
         self.path = Path(path)
+        if not 0.0 < threshold < 1.0:
+            raise BadInputError(f"--kp-threshold {threshold}: the teacher keypoint threshold must lie in (0, 1)")
+        self.threshold = float(threshold)
         if not self.path.is_file():
             raise BadInputError(f"--teacher {path}: no such file")
         self.model = OrtModel(self.path, heatmap_output=heatmap_output, desc_output=desc_output)
@@ -54,7 +59,7 @@ class Teacher:
         outs = self.model.outputs(grey)
         smap = fixed_point_scores(decode_heatmap(self.model.layout, outs))
         keep = nms_mask(smap.levels, NMS_RADIUS, floor_level=smap.offset)
-        keep &= smap.levels >= threshold_level(DETECTION_THRESHOLD, smap)
+        keep &= smap.levels >= threshold_level(self.threshold, smap)
         desc = pool_descriptors(np.asarray(descriptor_map(self.model.layout, outs), np.float64),
                                 self.model.layout.cell, self.path.name)
         return keep.astype(np.uint8), desc.astype(np.float16)

@@ -56,6 +56,7 @@ class DistillConfig:
     patience: int = 5
     factor: float = 0.5
     threads: int = 2
+    kp_threshold: float = 0.005
     student: dict[str, Any] = field(default_factory=dict)
 
 
@@ -81,7 +82,8 @@ def make_pool(teacher: Teacher, photos: list[Path], idx: list[int], augs: int, s
         return augmented_sample(loaded[i], np.random.default_rng([seed, i, j]), teacher.size)
 
     key = cache_key(teacher.path, [photos[i] for i in idx], {"augs": augs, "seed": seed, "tag": tag,
-                                                            "size": list(teacher.size)})
+                                                            "size": list(teacher.size),
+                                                            "threshold": teacher.threshold})
     cache = None if cache_dir is None else cache_dir / f"targets-{tag}-{key}.npz"
     return build_targets(teacher, sample, len(pairs), cache, progress)
 
