@@ -78,6 +78,19 @@ def test_tiny_distillation_lowers_the_loss(photos, tmp_path):
     assert list(tmp_path.glob("targets-train-*.npz"))            # cached once
 
 
+
+def test_plain_sum_balance_trains_and_leaves_the_uncertainty_weights(photos, tmp_path):
+    import torch
+
+    t = Teacher(TEACHER)
+    pool = make_pool(t, sorted(photos.iterdir()), [0, 1], 1, 0, tmp_path, "train")
+    trainer = Trainer(DistillConfig(steps=1, batch=2, crop=64, augs=1, balance="sum", student=dict(TINY)))
+    x = trainer.train_step(pool, np.random.default_rng([0, 1, 0]))
+    assert x["loss"] == pytest.approx(x["det"] + x["desc"], rel=1e-6)
+    assert torch.equal(trainer.weights.log_vars.detach(), torch.zeros(2))
+    with pytest.raises(BadInputError, match="--balance"):
+        Trainer(DistillConfig(balance="max", student=dict(TINY)))
+
 @pytest.mark.slow
 def test_distill_writes_onnx_with_threshold_and_resumes(photos, tmp_path):
     out, ck = tmp_path / "s.onnx", tmp_path / "ck"

@@ -11,7 +11,8 @@
   (``crop`` pixels, default 128) and one of the 8 symmetries of the square
   (augment.random_transform), applied to image and targets alike. Because the
   batch depends only on (seed, step), a resumed run draws the same batches.
-- Loss: uncertainty-weighted focal + relational KL (losses.py); AdamW (lr 1e-3,
+- Loss: uncertainty-weighted focal + relational KL (losses.py), or with
+  ``balance="sum"`` their plain sum (the learned weights then stay at 1); AdamW (lr 1e-3,
   weight decay 1e-4; none on the two log-variances), gradient norm clipped at
   5.0 (student and weights together). Every ``val_every`` steps (one "epoch" of
   the scheduler) the plain sum of the two losses on the validation samples at
@@ -40,6 +41,7 @@ from .teacher import Teacher, build_targets, cache_key
 VAL_EVERY_N = 10
 VAL_AUGS = 2
 CHECKPOINT = "checkpoint.pt"
+BALANCES = ("uncertainty", "sum")
 
 
 @dataclass
@@ -57,6 +59,7 @@ class DistillConfig:
     factor: float = 0.5
     threads: int = 2
     kp_threshold: float = 0.005
+    balance: str = "uncertainty"
     student: dict[str, Any] = field(default_factory=dict)
 
 
@@ -137,6 +140,8 @@ class Trainer:
     def __init__(self, cfg: DistillConfig):
         import torch
 
+        if cfg.balance not in BALANCES:
+            raise BadInputError(f"--balance {cfg.balance}: choose one of {', '.join(BALANCES)}")
         from .. import build
         from .losses import AdaptiveThreshold, UncertaintyWeights
 
@@ -158,7 +163,7 @@ class Trainer:
 
         x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
         ld, lr, heat = batch_losses(self.model, x, kp, td)
-        loss = self.weights(ld, lr)
+        loss = self.weights(ld, lr) if self.cfg.balance == "uncertainty" else ld + lr
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         params = list(self.model.parameters()) + list(self.weights.parameters())
