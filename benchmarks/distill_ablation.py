@@ -1,6 +1,8 @@
 """The paper's int8 ablation (Tables 2 and 4) with our own tool: distil, quantize, evaluate.
 
     python benchmarks/distill_ablation.py [--steps 150] [--batch 8] [--teacher ...] [--work /tmp/gideon-ablation]
+        [--kp-threshold 0.005] [--balance uncertainty|sum] [--only V,V] [--json OUT.json]
+    python benchmarks/distill_ablation.py --merge A.json B.json ...   # one table from saved rows
 
 Distils each variant with the same short schedule (zoo.distill, teacher
 alike-t by default, photos ../shared/images/train + calib, the same seed and
@@ -67,7 +69,7 @@ def run_variant(args, norm: str, act: str, dim: int, datasets: list, calib: Path
     out = args.work / f"{name}.onnx"
     t0 = time.perf_counter()
     cfg = DistillConfig(steps=args.steps, batch=args.batch, crop=128, augs=args.augs, val_every=args.val_every,
-                        seed=args.seed, threads=1)
+                        seed=args.seed, threads=1, kp_threshold=args.kp_threshold, balance=args.balance)
     s = distill(args.teacher, args.images, out, student={"norm": norm, "act": act, "desc_dim": str(dim)},
                 config=cfg, checkpoint=args.work / name, cache=args.work / "targets")
     t1 = time.perf_counter()
@@ -90,7 +92,7 @@ def fmt(v, pct=False) -> str:
 
 def print_table(rows: list[dict], args) -> None:
     print(f"Distilled from {Path(args.teacher).name}, {args.steps} steps x batch {args.batch} (128x128 crops), "
-          f"seed {args.seed}; evaluated on the shared pairs + synthetic pairs of their first images; "
+          f"seed {args.seed}, teacher keypoints >= {args.kp_threshold}, {args.balance} balance; evaluated on the shared pairs + synthetic pairs of their first images; "
           "int8 = our PTQ (quant.quantize_model, calib ../shared/images/calib) on our interpreter.\n")
     print("| variant | val loss | Rep fp32 | Rep int8 | dRep | Cor fp32 | Cor int8 | dCor | std ratio fp32 | "
           "std ratio int8 |")
@@ -114,8 +116,16 @@ def main() -> None:
     ap.add_argument("--teacher", default=str(shared / "models" / "alike-t_192x256.onnx"))
     ap.add_argument("--work", type=Path, default=Path("/tmp/gideon-ablation"))
     ap.add_argument("--only", help="comma list of variant names (norm-act-dim) to run")
+    ap.add_argument("--kp-threshold", type=float, default=0.005, help="teacher keypoint threshold (zoo distill)")
+    ap.add_argument("--balance", default="uncertainty", choices=["uncertainty", "sum"], help="loss balance")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON")
+    ap.add_argument("--merge", type=Path, nargs="+", help="print one table from these --json files (no training)")
     args = ap.parse_args()
+    if args.merge:
+        rows = [r for f in args.merge for r in json.loads(f.read_text())]
+        order = {f"{n}-{a}-{d}": i for i, (n, a, d) in enumerate(VARIANTS)}
+        print_table(sorted(rows, key=lambda r: order.get(r["variant"], len(order))), args)
+        return
     args.images = [str(shared / "images" / "train"), str(shared / "images" / "calib")]
     args.work.mkdir(parents=True, exist_ok=True)
     pairs = shared / "images" / "pairs"
