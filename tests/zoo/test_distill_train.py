@@ -128,9 +128,7 @@ def test_pretrained_refuses_other_options(tmp_path):
 def test_cli_export_pretrained(tmp_path):
     out = tmp_path / "p.onnx"
     r = CliRunner().invoke(main, ["zoo", "export", "gideon", "--pretrained", "-o", str(out)])
-    if not pretrained_path().is_file():
-        assert r.exit_code == EXIT_BAD_INPUT and "not trained yet" in r.output
-        return
+    assert pretrained_path().is_file(), "the bundled model is part of the package"
     assert r.exit_code == EXIT_OK, r.output
     assert out.read_bytes() == pretrained_path().read_bytes()
     assert len(out.read_bytes()) < 5_000_000
