@@ -36,7 +36,7 @@ import numpy as np
 from ...errors import BadInputError
 from ...eval.datasets import list_images, read_image
 from .augment import augmented_sample, random_transform
-from .teacher import Teacher, build_targets, cache_key
+from .teacher import DETECTION_THRESHOLD, Teacher, build_targets, cache_key
 
 VAL_EVERY_N = 10
 VAL_AUGS = 2
@@ -58,7 +58,7 @@ class DistillConfig:
     patience: int = 5
     factor: float = 0.5
     threads: int = 2
-    kp_threshold: float = 0.005
+    kp_threshold: float = DETECTION_THRESHOLD
     balance: str = "uncertainty"
     student: dict[str, Any] = field(default_factory=dict)
 
