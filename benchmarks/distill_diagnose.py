@@ -12,8 +12,8 @@ of the 300 best detections in the warped image that lie within 4 px of the fill.
 from __future__ import annotations
 
 import argparse
-import os
 import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -25,20 +25,19 @@ from gideon_deploy.eval.runners import OrtModel
 from gideon_deploy.paths import shared_dir
 from gideon_deploy.zoo.distill.diagnose import subcell_share, teacher_agreement
 
+from distill_ablation import synthetic_source  # the same links to pairs/*/1.png (benchmarks/ is on sys.path)
 
-def border_share(model: str, pairs) -> float:
+
+def border_share(model: str, pairs: Path) -> float:
     import cv2
 
     m = OrtModel(model)
     with tempfile.TemporaryDirectory() as d:
-        for p in sorted(pairs.glob("*/1.png")):
-            os.symlink(p, os.path.join(d, f"{p.parent.name}.png"))
-        seqs = [s for s in synthetic_sequences(d, 0).sequences if s.kind == VIEWPOINT]
+        seqs = [s for s in synthetic_sequences(synthetic_source(Path(d), pairs), 0).sequences if s.kind == VIEWPOINT]
         shares = []
         for seq in seqs:
             imgs, _ = sequence_images(seq, m.size)
-            warped = to_grey(imgs[1])
-            dist = cv2.distanceTransform((warped > 0).astype(np.uint8), cv2.DIST_L2, 3)
+            dist = cv2.distanceTransform((to_grey(imgs[1]) > 0).astype(np.uint8), cv2.DIST_L2, 3)
             xy = detect_keypoints(m(imgs[1]).scores, 1).xy()[:300].astype(np.int64)
             shares.append(float((dist[xy[:, 1], xy[:, 0]] < 4).mean()))
     return float(np.mean(shares))
