@@ -101,14 +101,17 @@ def graph_figures(path: Path, shapes) -> dict:
 
 
 def agreement(path: Path, shapes, seed: int = 0) -> dict:
-    """The interpreter against onnxruntime's QDQ reference: per op (max LSB) and end to end;
-    {"error": ...} when the file has tensors the import leaves float (compile refuses it too)."""
-    from gideon_deploy.quant.storage import float_activations
+    """The interpreter against onnxruntime's QDQ reference: per op (max LSB) and end to end, the ops
+    the file leaves float on grids of their own as compile gives them; {"error": ...} when compile
+    refuses those ops."""
+    from gideon_deploy.errors import UnsupportedModelError
+    from gideon_deploy.quant.float_left import grid_float_left
 
     qgraph, _ = int8_inputs(import_qdq(load_model(str(path), input_shapes=shapes)))
-    left = float_activations(qgraph)
-    if left:
-        return {"error": f"{len(left)} float tensor(s) in the QDQ file: " + "; ".join(left)[:300]}
+    try:
+        qgraph, _ = grid_float_left(qgraph, path, default_calibration_source())
+    except UnsupportedModelError as exc:
+        return {"error": str(exc)[:300]}
     params = derive_params(qgraph)
     values = run_int8(qgraph, params, random_int8_inputs(qgraph, 1, seed)[0], outputs="all")
     rows = op_distances(qgraph, values)

@@ -233,34 +233,48 @@ def stage_quantize(b: Build) -> None:
 
 
 def stage_import_qdq(b: Build) -> None:
-    """A QDQ model's own grids (quant.import_qdq); the report holds the interpreter's agreement
-    with onnxruntime's QDQ reference on the file, there being no float model to compare with."""
+    """A QDQ model's own grids (quant.import_qdq), and a grid of their own for the ops it leaves float
+    (quant.float_left); the report holds the interpreter's agreement with onnxruntime's QDQ reference
+    on the file, there being no float model to compare with."""
     from .intparams import derive_params
     from .quant import export_qdq, import_qdq, report_json
     from .quant.compare import qdq_file_agreement
-    from .quant.storage import float_activations, int8_inputs
+    from .quant.float_left import check_float_left
+    from .quant.storage import int8_inputs
 
-    if b.calibration is not None or b.samples is not None:
-        b.log("--calib/--samples ignored: a QDQ model keeps its own scales")
     b.qgraph, changed = int8_inputs(import_qdq(b.graph))
-    left = float_activations(b.qgraph)
-    if left:
-        raise UnsupportedModelError(
-            f"{b.model}: {len(left)} tensor(s) of the QDQ model are float (no QuantizeLinear/DequantizeLinear "
-            f"around them), and `compile` builds integer-only C: " + "; ".join(left)
-            + ". Quantize those ops too, or compile the float model (calibrated here)")
+    left = check_float_left(b.qgraph, b.model)
+    if not left and (b.calibration is not None or b.samples is not None):
+        b.log("--calib/--samples ignored: a QDQ model keeps its own scales")
     for name in changed:
         q = b.qgraph.tensor(name).quant
         b.log(f"input {name!r} is uint8 in the file; the build takes it as int8 with zero point "
               f"{int(q.zero_point)} (the same real values: q - 128, i.e. flip the top bit of each byte)")
+    b.quant_report = {"quantization": "qdq", "calibration": "skipped (the QDQ model's own scales)"}
+    if left:
+        _grid_float_left(b)
     b.qgraph = _constant_outputs_to_file(b)
     b.params = derive_params(b.qgraph)
-    b.quant_report = {"quantization": "qdq", "calibration": "skipped (the QDQ model's own scales)",
-                      "ort_agreement": qdq_file_agreement(b.model, b.qgraph, b.params)}
+    b.quant_report["ort_agreement"] = qdq_file_agreement(b.model, b.qgraph, b.params)
     (b.out / "model.qdq.onnx").write_bytes(export_qdq(b.qgraph).SerializeToString())
     _write(b.out / "quant_report.json", report_json(b.quant_report))
     if b.dump_ir is not None:
         _write(b.dump_ir / "zz_int8.txt", b.qgraph.to_text())
+
+
+def _grid_float_left(b: Build) -> None:
+    """The float-left tensors of a QDQ model get grids calibrated on --calib (default: the built-in photos)."""
+    from .quant import default_calibration_source
+    from .quant.float_left import grid_float_left
+
+    source = b.calibration or default_calibration_source()
+    b.qgraph, own = grid_float_left(b.qgraph, b.model, source, b.observer, b.samples)
+    b.quant_report["calibration"] = (f"skipped for the QDQ model's own scales; {len(own)} float-left tensor(s) "
+                                     f"given a grid of their own from {own[0]['from']}")
+    b.quant_report["own_grids"] = own
+    for row in own:
+        b.log(f"op {row['op']!r} ({row['kind']}) is float in the file: its output {row['tensor']!r} gets a grid "
+              f"of its own (scale {row['scale']:.6g}, zero point {row['zero_point']}) from {row['from']}")
 
 
 CONSTANT_OUTPUTS = "constant_outputs.npz"
@@ -364,6 +378,8 @@ def summary_of(b: Build) -> dict[str, Any]:
     if b.quant_report is not None and b.from_qdq:
         s["calibration"] = b.quant_report["calibration"]
         s["ort_agreement"] = b.quant_report["ort_agreement"]
+        if b.quant_report.get("own_grids"):
+            s["own_grids"] = [f"{r['op']} ({r['kind']})" for r in b.quant_report["own_grids"]]
     elif b.quant_report is not None:
         outs = {n: o.get("sqnr_db") for n, o in b.quant_report.get("outputs", {}).items()}
         finite = [v for v in outs.values() if v is not None]
@@ -399,6 +415,9 @@ def format_summary(s: Mapping[str, Any]) -> str:
         rows.append(("quantization", f"kept the QDQ model's scales (calibration skipped); interpreter vs "
                                      f"onnxruntime QDQ reference: {100 * agree.get('identical_fraction', 0):.1f}% "
                                      f"identical, max {agree.get('max_lsb')} LSB"))
+        if s.get("own_grids"):
+            rows.append(("own grids", f"{', '.join(s['own_grids'])}: float in the file, int8 here on a grid "
+                                      "calibrated on the photos (quant_report.json own_grids)"))
     v = s["verification"]
     rows.append(("verification", "bit-exact on " + v["on"] if v.get("identical") else v.get("note", "-")))
     width = max(len(k) for k, _ in rows)

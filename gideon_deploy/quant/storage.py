@@ -36,14 +36,3 @@ def to_file_storage(values: np.ndarray, file_type: str) -> np.ndarray:
         return (values.astype(np.int16) + 128).astype(np.uint8)
     return values
 
-
-def float_activations(qgraph: Graph) -> list[str]:
-    """'op (kind): tensor' for every activation a QDQ import left float (no QuantizeLinear in the
-    file: onnxruntime's quantize_static leaves ops it does not quantize in float)."""
-    rows = []
-    for op in qgraph.ops:
-        for name in (*op.inputs, *op.outputs):
-            t = qgraph.tensors.get(name) if name else None
-            if t is not None and t.data is None and t.quant is None:
-                rows.append(f"{op.name} ({op.kind}): {name!r}")
-    return list(dict.fromkeys(rows))

@@ -83,12 +83,111 @@ def test_compile_onnxruntime_quantize_static(tmp_path, per_channel):
     _per_op_within_one_lsb(import_qdq(load_model(str(qdq))))
 
 
-def test_compile_refuses_the_float_ops_quantize_static_leaves(tmp_path):
-    """quantize_static leaves the L2 normalisation (ReduceL2, Clip, Div) float: exit 4, naming it."""
+def test_compile_gives_the_float_l2_norm_a_grid_of_its_own(tmp_path):
+    """quantize_static leaves the L2 normalisation (ReduceL2, Clip, Div: our L2Norm) float: it gets an
+    int8 grid calibrated on the built-in photos, said in the log, the summary and quant_report.json."""
     qdq = _ort_qdq(tmp_path, l2norm=True)
-    with pytest.raises(UnsupportedModelError, match=r"float .*'desc'") as err:
+    logs: list[str] = []
+    summary = compile_model(qdq, tmp_path / "build", verify_on="host", log=logs.append)
+    assert summary["verification"]["identical"] is True
+    assert summary["own_grids"] == ["div (L2Norm)"]
+    report = json.loads((tmp_path / "build" / "quant_report.json").read_text())
+    assert [(r["tensor"], r["kind"]) for r in report["own_grids"]] == [("desc", "L2Norm")]
+    assert "grid of their own" in report["calibration"] and "calibration samples" in report["own_grids"][0]["from"]
+    assert any("'desc' gets a grid of its own" in line for line in logs)
+    assert "own grids" in format_summary(summary)
+
+
+def test_compile_refuses_every_float_op_without_an_int8_kernel(tmp_path):
+    """Three ops quantize_static leaves float and we have no int8 kernel for: exit 4 naming each at once."""
+    from onnx import helper
+
+    from tests.codegen.tiny import conv_node, model_of
+
+    rng = np.random.default_rng(2)
+    inits: list = []
+    nodes = [conv_node("c1", "image", "c1o", (4, 2, 3, 3), rng, inits),
+             conv_node("c2", "image", "c2o", (4, 2, 3, 3), rng, inits),
+             helper.make_node("ReduceL2", ["c1o"], ["norm"], name="odd_reducel2", axes=[2, 3], keepdims=1),
+             helper.make_node("Sum", ["c1o", "c2o"], ["total"], name="odd_sum"),
+             helper.make_node("Mean", ["c1o", "c2o"], ["mean"], name="odd_mean")]
+    onnx.save(model_of(nodes, "odd", (1, 2, 8, 8), ("norm", "total", "mean"), inits), str(tmp_path / "odd.onnx"))
+    feeds = [{"image": rng.uniform(0, 1, (1, 2, 8, 8)).astype(np.float32)} for _ in range(2)]
+    qdq = tmp_path / "odd.qdq.onnx"
+    onnx.save(ort_quantize_static(tmp_path / "odd.onnx", feeds), str(qdq))
+    with pytest.raises(UnsupportedModelError) as err:
         compile_model(qdq, tmp_path / "build", verify_on="host", log=lambda m: None)
-    assert err.value.exit_code == 4 and str(qdq) in str(err.value)
+    msg = str(err.value)
+    assert err.value.exit_code == 4 and str(qdq) in msg and "3 float op(s)" in msg
+    for node in ("odd_reducel2 (ReduceL2): no int8 kernel", "odd_sum (Sum)", "odd_mean (Mean)"):
+        assert node in msg
+    assert not (tmp_path / "build").exists()
+
+
+SQUEEZENET_SIZE = 64   # the smallest input whose last map is more than 1x1 (3x3): the ReduceMean averages
+
+
+@pytest.fixture(scope="module")
+def squeezenet_qdq(tmp_path_factory):
+    """SqueezeNet 1.1 (opset 17) by quantize_static (per channel, 8 of the built-in photos): its last
+    op, the ReduceMean writing the logits, is left float."""
+    from gideon_deploy.quant import default_calibration_source
+    from gideon_deploy.quant.data import iter_calibration
+    from gideon_deploy.zoo import corpus
+    from gideon_deploy.zoo.corpus.export import onnx_bytes
+
+    folder = tmp_path_factory.mktemp("squeezenet_qdq")
+    spec = corpus.MODELS["squeezenet_1_1"]
+    float_path = folder / "squeezenet_1_1.onnx"
+    float_path.write_bytes(onnx_bytes(corpus.build("squeezenet_1_1"), spec.size, spec.outputs, 17, "squeezenet"))
+    shape = (1, 3, SQUEEZENET_SIZE, SQUEEZENET_SIZE)
+    feeds = [{"input": x} for x in iter_calibration(default_calibration_source(), shape, samples=8)]
+    path = folder / "squeezenet_1_1.qdq.onnx"
+    onnx.save(ort_quantize_static(float_path, feeds), str(path))
+    last = onnx.load(str(path)).graph.node[-1]
+    assert (last.op_type, list(last.output)) == ("ReduceMean", ["logits"])
+    return path, shape
+
+
+def test_compile_squeezenet_with_its_float_reducemean(squeezenet_qdq, tmp_path):
+    """The ReduceMean quantize_static leaves float gets a grid of its own; the C is bit-exact with the
+    interpreter; every op is within 1 LSB of onnxruntime's QDQ reference (the ReduceMean alone: float in
+    onnxruntime, requantized to our grid); end to end on photos no calibration saw, the float-left region
+    adds at most half an output step to the distance the int8 ops before it already have."""
+    from gideon_deploy.frontend import qdq_reference_session
+    from gideon_deploy.interp.int8 import dequantize_array, quantize_array
+    from gideon_deploy.paths import shared_dir
+    from gideon_deploy.quant import default_calibration_source
+    from gideon_deploy.quant.data import iter_calibration
+    from gideon_deploy.quant.float_left import grid_float_left
+
+    path, shape = squeezenet_qdq
+    summary = compile_model(path, tmp_path / "build", input_shapes={"input": shape}, verify_on="host",
+                            log=lambda m: None)
+    assert summary["verification"]["identical"] is True
+    assert summary["own_grids"] == ["/head/ReduceMean (ReduceMean)"]
+
+    qgraph, _ = int8_inputs(import_qdq(load_model(str(path), input_shapes={"input": shape})))
+    qgraph, rows = grid_float_left(qgraph, path, default_calibration_source())
+    _per_op_within_one_lsb(qgraph)
+    params = derive_params(qgraph)
+    mid = next(op for op in qgraph.ops if op.name == "/head/ReduceMean").inputs[0]   # the last int8 tensor
+    proto = onnx.load(str(path))
+    mid_dq = next(n.output[0] for n in proto.graph.node if n.op_type == "DequantizeLinear" and n.input[0].startswith(mid))
+    proto.graph.output.append(onnx.helper.make_tensor_value_info(mid_dq, onnx.TensorProto.FLOAT, None))
+    session = qdq_reference_session(proto.SerializeToString())
+    q_in, q_mid, q_out = (qgraph.tensor(n).quant for n in ("input", mid, "logits"))
+    d_mid = d_out = 0.0
+    photos = shared_dir() / "images" / "train"    # not the calibration photos
+    for x in iter_calibration(photos, shape, samples=6):
+        ours = run_int8(qgraph, params, {"input": quantize_array(x, q_in)}, outputs=["logits", mid])
+        logits, theirs_mid = session.run(["logits", mid_dq], {"input": x})
+        d_mid = max(d_mid, float(np.abs(dequantize_array(ours[mid], q_mid) - theirs_mid).max() / q_mid.scale))
+        d_out = max(d_out, float(np.abs(dequantize_array(ours["logits"], q_out) - logits).max() / q_out.scale))
+    # measured: the ReduceMean's input 6 steps from onnxruntime's (the int8 convs before it, 1 LSB each op),
+    # the dequantized logits 2.2 output steps (a mean of 9 values each within 6 input steps, 1.44 output steps)
+    assert d_out <= d_mid * float(q_mid.scale / q_out.scale) + 0.5 + 1e-4, (d_mid, d_out)
+    assert d_out <= 3.0, d_out
 
 
 def test_compile_an_st_model_zoo_network(shared, tmp_path):
