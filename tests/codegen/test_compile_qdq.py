@@ -184,8 +184,9 @@ def test_compile_squeezenet_with_its_float_reducemean(squeezenet_qdq, tmp_path):
         logits, theirs_mid = session.run(["logits", mid_dq], {"input": x})
         d_mid = max(d_mid, float(np.abs(dequantize_array(ours[mid], q_mid) - theirs_mid).max() / q_mid.scale))
         d_out = max(d_out, float(np.abs(dequantize_array(ours["logits"], q_out) - logits).max() / q_out.scale))
-    # measured: the ReduceMean's input 6 steps from onnxruntime's (the int8 convs before it, 1 LSB each op),
-    # the dequantized logits 2.2 output steps (a mean of 9 values each within 6 input steps, 1.44 output steps)
+    # measured: the ReduceMean's input 6 of its steps from onnxruntime's (the int8 convs before it, each op
+    # within 1 LSB), the dequantized logits 2.2 output steps; a mean of 9 values each 6 input steps off may be
+    # 8.6 output steps off, plus half a step of the output's rounding
     assert d_out <= d_mid * float(q_mid.scale / q_out.scale) + 0.5 + 1e-4, (d_mid, d_out)
     assert d_out <= 3.0, d_out
 
