@@ -20,11 +20,13 @@ from gideon_deploy.zoo.corpus.export import INPUT_NAME, onnx_bytes, parameter_co
 
 pytestmark = [pytest.mark.cc, pytest.mark.slow]
 
-SIZE = 32
-# network -> (opset, ONNX ops it must contain: the family it stands for). Left to the benchmark:
-# MobileNetV2 / MnasNet / ResNet-18 (plain conv, ReLU/ReLU6, residual Add: in every network here)
-# and RegNetY (grouped 3x3 convs: a minute more of C compile).
+SIZE = 32   # the total stride of every network here: its last map is 1x1
+# network -> (opset, ONNX ops it must contain: the family it stands for).
 FAMILIES = {
+    "mobilenet_v2": (17, {"Clip", "Add", "Gemm"}),
+    "mnasnet_b1": (11, {"Relu", "Add", "Gemm"}),
+    "regnety_400mf": (13, {"Sigmoid", "Mul", "GlobalAveragePool"}),
+    "resnet18_half": (20, {"MaxPool", "Add", "Relu"}),
     "mobilenet_v3_small": (20, {"HardSwish", "HardSigmoid", "GlobalAveragePool", "Mul", "Gemm"}),
     "shufflenet_v2": (13, {"Split", "Transpose", "Reshape", "Concat", "MaxPool"}),
     "squeezenet_1_1": (17, {"Concat", "MaxPool", "ReduceMean"}),
