@@ -82,11 +82,13 @@ def _bad_weight(value: float) -> onnx.ModelProto:
 
 
 def _unsupported() -> onnx.ModelProto:
+    """Three different unsupported ops: every command names all three at once, exit 4."""
     w = _weights()
     nodes = [helper.make_node("Conv", ["x", "w1", "b1"], ["y"], pads=[1, 1, 1, 1], name="conv1"),
              helper.make_node("Hardmax", ["y"], ["h"], name="odd_hardmax"),
              helper.make_node("Relu", ["h"], ["r"], name="relu1"),
-             helper.make_node("Einsum", ["r"], ["out"], equation="nchw->nchw", name="odd_einsum")]
+             helper.make_node("LRN", ["r"], ["n"], size=3, name="odd_lrn"),
+             helper.make_node("Einsum", ["n"], ["out"], equation="nchw->nchw", name="odd_einsum")]
     return _model(nodes, [_vi("x", [1, 1, 16, 16])], [_vi("out", None)], {"w1": w["w1"], "b1": w["b1"]})
 
 
@@ -135,8 +137,8 @@ MODEL_CASES = {
                      ["absurd_input.onnx", "'x'", "(1, 1, 65536, 65536)", "--input-shape"]),
     "absurd_constant": (_huge_constant, EXIT_BAD_INPUT, ["absurd_constant.onnx", "make_big", "'big'"]),
     "unsupported_ops": (_unsupported, EXIT_UNSUPPORTED,
-                        ["unsupported_ops.onnx", "2 unsupported node(s)", "odd_hardmax: Hardmax",
-                         "odd_einsum: Einsum"]),
+                        ["unsupported_ops.onnx", "3 unsupported node(s)", "odd_hardmax: Hardmax",
+                         "odd_lrn: LRN", "odd_einsum: Einsum"]),
     "stride_zero": (_stride_zero, EXIT_UNSUPPORTED, ["stride_zero.onnx", "conv_stride0", "strides [0, 0]"]),
 }
 

@@ -163,6 +163,7 @@ def test_unsupported_nodes_listed_together():
     with pytest.raises(UnsupportedModelError) as info:
         load_proto(model)
     msg = info.value.message
+    assert info.value.exit_code == 4
     assert "3 unsupported node(s)" in msg
     assert "topk: TopK inputs [2x5, 1]" in msg and "einsum: Einsum inputs [2x5, 2x5]" in msg
     assert "cubic: Resize inputs [1x1x4x4, -, 4]: mode='cubic'" in msg
