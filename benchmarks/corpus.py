@@ -132,6 +132,8 @@ def compile_one(path: Path, shapes, work: Path) -> dict:
            "quantization": s.get("quantization"), "seconds": round(time.perf_counter() - t0, 1)}
     if s.get("quantization") == "qdq":
         row["ort_agreement"] = s.get("ort_agreement")
+        if s.get("own_grids"):
+            row["own_grids"] = s["own_grids"]
     return row
 
 
@@ -198,6 +200,8 @@ def corpus_table(rows: list[dict]) -> str:
         a = r.get("agreement") or {}
         e = a.get("end_to_end") or {}
         ok = "yes" if r.get("ok") else "NO: " + str(r.get("error", "not identical")).replace("|", "/")[:120]
+        if r.get("own_grids"):
+            ok += " (own grid: " + ", ".join(r["own_grids"]) + ")"
         lines.append("| " + " | ".join([
             r["file"], ok, _cell(r.get("ops")), _cell(None if r.get("macs") is None else r["macs"] / 1e6, "{:.1f}"),
             _mib(r.get("weights_bytes")), _mib(r.get("activations_peak_bytes")), _mib(r.get("spilled_bytes")),
