@@ -134,7 +134,8 @@ def latency_doc(table: str) -> str:
             "gideon_deploy/cost/model.py; see docs/latency.md.\n\n"
             "Columns: the fit on all rows; a fit with every third zoo model held back "
             "(rows marked held out are predicted by a fit that never saw them); and leave-one-out "
-            "(each zoo model predicted by a fit on all the other rows).\n\n" + table)
+            "(each zoo model and each single layer predicted by a fit on all the other rows, each check row "
+            "by the fit without its network).\n\n" + table)
 
 
 # --------------------------------------------------------------------------------------

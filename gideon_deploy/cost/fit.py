@@ -13,8 +13,10 @@ Objective: mean squared log ratio of predicted to measured time (a relative
 error, so small and large networks weigh alike), minimised by Nelder-Mead
 from several deterministic starting points. Honesty about over-fitting: the
 fit is repeated with every third zoo model (sorted by name) held back and the
-error on those rows is reported, and a leave-one-out pass over the zoo models
-predicts each from a fit that never saw it.
+error on those rows is reported, and a leave-one-out pass predicts every row
+from a fit that never saw it: each zoo model and each single layer from a fit
+without that row, each check row from the fit without its network (so not its
+4.0.0 twin either).
 
 Check rows (``kind == "check"``, never fitted): networks of models.csv that
 published.csv also lists measured with another tool version (``CHECK_ROWS``:
@@ -236,7 +238,7 @@ class FitReport:
     rows: list[Row]
     predicted_all: np.ndarray     # from the fit on all rows
     predicted_split: np.ndarray   # from the fit on the training split
-    predicted_loo: np.ndarray     # zoo models: from a fit without that model; layers: nan
+    predicted_loo: np.ndarray     # every fitted row from a fit without it; a check row: without its network
     test_names: set[str]
     fit_checks: bool = False      # the check rows were fitted too (an experiment, never written)
 
@@ -244,6 +246,7 @@ class FitReport:
         meas = np.array([r.measured_ms for r in self.rows])
         used = np.array([r.name not in EXCLUDED and r.kind != "check" for r in self.rows])
         is_model = np.array([r.kind == "model" for r in self.rows]) & used
+        is_layer = np.array([r.kind == "layer" for r in self.rows]) & used
         is_test = np.array([r.name in self.test_names for r in self.rows])
         train = used & ~is_test
         return {
@@ -252,6 +255,7 @@ class FitReport:
             "mape_split_train": mape(self.predicted_split[train], meas[train]),
             "mape_split_heldout": mape(self.predicted_split[is_test], meas[is_test]),
             "mape_leave_one_out_models": mape(self.predicted_loo[is_model], meas[is_model]),
+            "mape_leave_one_out_single_layers": mape(self.predicted_loo[is_layer], meas[is_layer]),
         }
 
 
@@ -269,8 +273,11 @@ def run_fit(rows: list[Row], base: Coefficients, clocks: Clocks, leave_one_out: 
     loo = np.full(len(rows), math.nan)
     if leave_one_out:
         for i, r in enumerate(rows):
-            if r.kind == "model" and r.name not in EXCLUDED:
-                c = fit([x for x in usable if x.name.split(" @ ")[0] != r.name], base, clocks)
-                loo[i] = predict([r], c, clocks)[0]
+            if r.kind == "check" or r.name in EXCLUDED:
+                continue
+            c = fit([x for x in usable if x.name.split(" @ ")[0] != r.name], base, clocks)
+            for j, x in enumerate(rows):   # the row itself and its check rows (the same network)
+                if j == i or (x.kind == "check" and x.name.split(" @ ")[0] == r.name):
+                    loo[j] = predict([x], c, clocks)[0]
     return FitReport(coeffs, rows, predict(rows, coeffs, clocks), predict(rows, split, clocks),
                      loo, {r.name for r in test}, fit_checks)

@@ -4,10 +4,10 @@ Per row: measured, predicted (fit on all rows), held-out split and
 leave-one-out. Then per group of rows, the mean absolute error (MAE) and the
 bias (mean signed error, predicted - measured over measured): per tool
 version and per family (the network's architecture for zoo models, the op
-class of the convolution for single layers). Zoo models are scored on their
-leave-one-out predictions (a fit that never saw the row), single layers and
-check rows on the fit on all rows (they are never left out). A group with one
-row has that row's error as its bias: the families are small, read them so.
+class of the convolution for single layers). Every row is scored on its
+leave-one-out prediction (fit.run_fit: a fit that never saw the row, and for a
+check row never saw its network). A group with one row has that row's error as
+its bias: the families are small, read them so.
 """
 from __future__ import annotations
 
@@ -32,12 +32,13 @@ def family(row: Row) -> str:
 
 
 def scored(report: FitReport) -> list[tuple[Row, float]]:
-    """(row, relative error) for every fitted or checked row: LOO for zoo models, else the all-rows fit."""
+    """(row, relative error) for every fitted or checked row: its leave-one-out prediction
+    (the fit on all rows when leave-one-out was not run)."""
     out = []
     for r, p, pl in zip(report.rows, report.predicted_all, report.predicted_loo):
         if r.name in EXCLUDED:
             continue
-        pred = pl if r.kind == "model" and not math.isnan(pl) else p
+        pred = p if math.isnan(pl) else pl
         out.append((r, (pred - r.measured_ms) / r.measured_ms))
     return out
 
@@ -96,8 +97,10 @@ def render_table(report: FitReport) -> str:
     for r, p, ps, pl in zip(report.rows, report.predicted_all, report.predicted_split, report.predicted_loo):
         out.append(_row_line(report, r, p, ps, pl))
     out += [""] + [f"Not fitted: {name}: {why}." for name, why in sorted(EXCLUDED.items())]
-    out += ["", "Errors per group (zoo models: leave-one-out; single layers and check rows: the fit on all rows; "
-            "bias = mean signed error):", "",
+    scoring = ("the fit on all rows (leave-one-out not run)" if np.all(np.isnan(report.predicted_loo)) else
+               "the leave-one-out predictions (every row from a fit that never saw it, "
+               "a check row from the fit without its network)")
+    out += ["", f"Errors per group, on {scoring}; bias = mean signed error:", "",
             "| grouping | group | rows | MAE % | bias % |", "|---|---|---:|---:|---:|"]
     out += [f"| {k} | {g} | {n} | {mae:.1f} | {bias:+.1f} |" for k, g, n, mae, bias in group_errors(report)]
     s = report.summary()

@@ -9,7 +9,7 @@ import pytest
 from gideon_deploy import pipeline
 from gideon_deploy.cost import clocks_of
 from gideon_deploy.cost.coeffs import load_coefficients
-from gideon_deploy.cost.fit import _arrays, nelder_mead, predict, predict_fast
+from gideon_deploy.cost.fit import EXCLUDED, _arrays, fit, nelder_mead, predict, predict_fast
 from gideon_deploy.target import load_target
 from tests.conftest import SHARED, require_shared
 
@@ -33,6 +33,16 @@ def test_fit_and_table_regenerate_byte_for_byte(rows):
     summary = report.summary()
     # The published figures must stay honest: every MAPE is reported and finite.
     assert all(np.isfinite(v) for v in summary.values())
+    # Every fitted or checked row has a leave-one-out prediction; a check row's comes from the
+    # fit that saw neither it nor its network (the 4.0.0 twin).
+    assert all(np.isfinite(p) for r, p in zip(report.rows, report.predicted_loo) if r.name not in EXCLUDED)
+    i = next(i for i, r in enumerate(report.rows) if r.kind == "check")
+    check = report.rows[i]
+    twin = check.name.split(" @ ")[0]
+    base = pipeline.latency_fit_start(target)
+    clocks = clocks_of(target, "dk-overdrive")
+    without = fit([r for r in rows if r.kind != "check" and r.name not in EXCLUDED and r.name != twin], base, clocks)
+    assert report.predicted_loo[i] == pytest.approx(predict([check], without, clocks)[0], rel=1e-12)
 
 
 def test_vectorised_objective_matches_the_model(rows):
