@@ -1,6 +1,6 @@
 """What the ST networks' epochs look like, beside the latency model's leave-one-out error.
 
-Usage: python benchmarks/latency_anatomy.py --bench DIR [--no-loo]   (about 15 s of CPU)
+Usage: python benchmarks/latency_anatomy.py --bench DIR [--no-loo]   (about 10 s of CPU)
 
 For every zoo network and check row of DIR (../shared/benchmarks/stm32n6, as for
 `gideon-deploy fit-latency`): the leave-one-out error of the kept model

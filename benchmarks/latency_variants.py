@@ -15,7 +15,8 @@ ST Edge AI 2.x rows" and "Why three families stay off"):
 - factor:         2.x times a fitted factor (the kept model; reproduces fit-latency)
 - overhead:       2.x with its own fitted fixed cost per hardware epoch, no factor
 - add fitted:     2.x plus a fitted constant per inference, no factor
-- add pairs:      2.x plus 0.534 ms, the mean gap of published.csv's 7 MobileNet pairs, no factor
+- add pairs:      2.x plus 0.534 ms, the mean gap of published.csv's 7 ImageNet and food-101 MobileNet
+                  pairs (0.533 ms with the person pair), no factor
 - software ops:   2.x runs Transpose and the reshapes as Cortex-M55 epochs, and a factor
 - weight image:   2.x streams ST's published weight-flash size (scaled per epoch), and a factor
 - check rows:     the factor, with the check rows fitted too
