@@ -28,8 +28,10 @@ def rows():
 def test_fit_and_table_regenerate_byte_for_byte(rows):
     target = load_target("stm32n6")
     report, toml_text, table = pipeline.fit_latency(target, BENCH)
-    assert (REPO / "targets/stm32n6/cost_fit.toml").read_text() == toml_text
-    assert pipeline.latency_doc_path().read_text() == pipeline.latency_doc(table)
+    stale = "stale: cost.toml or the model changed; run `gideon-deploy fit-latency --bench " \
+            "../shared/benchmarks/stm32n6 --write`"
+    assert (REPO / "targets/stm32n6/cost_fit.toml").read_text() == toml_text, stale
+    assert pipeline.latency_doc_path().read_text() == pipeline.latency_doc(table), stale
     summary = report.summary()
     # The published figures must stay honest: every MAPE is reported and finite.
     assert all(np.isfinite(v) for v in summary.values())
