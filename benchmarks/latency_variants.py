@@ -1,15 +1,21 @@
 """Latency-model variants for the ST Edge AI 2.x rows, scored like `gideon-deploy fit-latency`.
 
-Usage: python benchmarks/latency_variants.py --bench DIR [NAME ...]   (about 1.5 min of CPU)
+Usage: python benchmarks/latency_variants.py --bench DIR [--target T] [--families] [NAME ...]
+(about 15 s of CPU per variant; --target: a copy of targets/stm32n6 with other
+Cortex-M55 cycles, to see how a variant moves with them)
 
 Each variant changes one term of the model (gideon_deploy/cost/model.py),
 refits every coefficient on the usable rows (fit.py's Nelder-Mead in log space,
-3 restarts) and predicts every zoo network from a fit without it and every
-check row from the fit without its network (leave-one-out). Printed per
-variant: the fit's MAPE on all rows, the leave-one-out MAPE over the zoo
-networks, the leave-one-out bias of the 2.0.0 zoo networks, of the 4.x zoo
-networks and of the check rows, and the leave-one-out errors of the networks
-docs/latency.md discusses. The variants (docs/latency.md, "What separates the
+3 restarts) and predicts every zoo network and every single layer from a fit
+without it and every check row from the fit without its network
+(leave-one-out), and the held-back zoo networks (fit.held_out) from the fit
+without them. Printed per variant: the fit's MAPE on all rows, the held-back
+MAPE, the leave-one-out MAPE over the zoo networks and over the single
+layers, the leave-one-out bias per tool version (zoo networks, check rows,
+single layers), the leave-one-out errors of the networks docs/latency.md
+discusses, how many families (fit_report.family) are biased by more than
+10 % and the worst; --families adds every family's bias and the fitted
+values of the fit on all rows. The variants (docs/latency.md, "What separates the
 ST Edge AI 2.x rows" and "Why three families stay off"):
 
 - factor:         2.x times a fitted factor (the kept model; reproduces fit-latency)
@@ -27,6 +33,18 @@ ST Edge AI 2.x rows" and "Why three families stay off"):
 - channels 16:    MACs of every convolution with its channels rounded up to 16, and a factor
 - 4 starts:       the kept model, Nelder-Mead from 4 starting output rates of the streaming
                   epochs (0.6, 2, 8, 30 per cycle), the best kept
+
+Second round (docs/latency.md, "Version and op terms instead of one factor"):
+every variant below fits the check rows too, with a ridge of 0.01 x the squared log
+distance of each new term from its start (EXTRA), and names its terms:
+overhead2 (per hardware epoch at 2.x, on top of the shared one), add2 / add4 (ms
+per inference at 2.x / at 4.x), row_us (us per output row of every hardware
+epoch: the line setup, STM32N6.md's line buffer), row2_us (the same, extra at
+2.x), cpu_over / cpu_over2 (us per Cortex-M55 epoch, at all versions / extra at
+2.x: 2.0.0's CPU-driven runtime) and cpu_scale (times cost.toml's Cortex-M55 cycles).
+"v: ..." have no factor; "factor+..." keep the 2.x factor and add the terms;
+"factor+cpu, checks not fitted" and "factor+cpu scale" leave the check rows out;
+"factor+rows+cpu, ridge 0.001" and "..., no ridge" weaken the ridge.
 """
 from __future__ import annotations
 
@@ -42,12 +60,20 @@ import numpy as np
 from gideon_deploy import pipeline
 from gideon_deploy.cost import clocks_of
 from gideon_deploy.cost.epochs import group_epochs
-from gideon_deploy.cost.fit import CLASSES, EXCLUDED, PARAMS, _arrays, nelder_mead, with_coefficients
+from gideon_deploy.cost.fit import CLASSES, EXCLUDED, PARAMS, _arrays, held_out, nelder_mead, with_coefficients
+from gideon_deploy.cost.fit_report import family
 from gideon_deploy.target import load_target
 
 PAIR_GAP_MS = 0.534   # published.csv: 2.0.0 minus 4.0.0 on the same MobileNets (0.46..0.60 ms, 7 pairs)
 SOFTWARE = ("Transpose", "Reshape", "Squeeze", "Unsqueeze", "Flatten")
-EXTRA = {"overhead2": (20.0, 0.5, 200.0), "add2": (0.3, 0.01, 3.0), "program2": (20.0, 1.0, 200.0)}
+EXTRA = {"overhead2": (20.0, 0.5, 200.0), "add2": (0.3, 0.01, 3.0), "program2": (20.0, 1.0, 200.0),
+         # the second round's terms (docs/latency.md, "Version terms instead of a factor")
+         "add4": (0.02, 0.001, 3.0),       # ms per inference at 4.x (runtime start, cache maintenance)
+         "row_us": (0.1, 0.001, 5.0),      # us per output row of every hardware epoch (line setup)
+         "row2_us": (0.1, 0.001, 5.0),     # us per output row at 2.x on top of row_us
+         "cpu_over": (5.0, 0.5, 200.0),    # us per Cortex-M55 epoch (cost.toml's 5 us fitted instead)
+         "cpu_over2": (20.0, 0.5, 400.0),  # us per Cortex-M55 epoch at 2.x
+         "cpu_scale": (1.0, 0.2, 5.0)}     # times the Cortex-M55 cycles of cost.toml
 REPORTED = ("st_efficientnet_lc_v1_128_tfs_food101", "st_fdmobilenet_v1_128_tfs_food101",
             "st_ssd_mobilenet_v1_025_224_cocoperson", "st_yolox_nano_d100_w025_480_stperson")
 
@@ -57,6 +83,8 @@ class Variant:
     name: str
     factor: bool = True            # 2.x rows times the fitted tool_version_factor.2
     extra: str | None = None       # one more fitted parameter (EXTRA)
+    extras: tuple[str, ...] = ()   # more fitted parameters (EXTRA)
+    ridge: float = 0.0             # weight of sum((log p - log start)^2) over the extras
     add_ms: float = 0.0            # fixed ms added to every 2.x row
     fit_checks: bool = False
     transform: str | None = None   # how the rows' features change (rows_for)
@@ -70,6 +98,31 @@ VARIANTS = (
     Variant("check rows", fit_checks=True), Variant("no controller", factor=False, extra="program2"),
     Variant("no controller+factor", extra="program2"), Variant("2.0 Mul on M55", transform="mul"),
     Variant("channels 16", transform="channels"), Variant("4 starts", stream_starts=(0.6, 2.0, 8.0, 30.0)),
+    # second round: version and op terms instead of the factor, the check rows fitted, ridge on the new terms
+    Variant("v: epoch+inference", factor=False, fit_checks=True, extras=("overhead2", "add2", "add4"), ridge=0.01),
+    Variant("v: +rows", factor=False, fit_checks=True, extras=("overhead2", "add2", "add4", "row_us"), ridge=0.01),
+    Variant("v: +rows2", factor=False, fit_checks=True,
+            extras=("overhead2", "add2", "add4", "row_us", "row2_us"), ridge=0.01),
+    Variant("v: +rows+cpu", factor=False, fit_checks=True,
+            extras=("overhead2", "add2", "add4", "row_us", "cpu_over", "cpu_over2"), ridge=0.01),
+    Variant("v: +rows+cpu scale", factor=False, fit_checks=True,
+            extras=("overhead2", "add2", "add4", "row_us", "cpu_over", "cpu_over2", "cpu_scale"), ridge=0.01),
+    Variant("v: controller+rows", factor=False, fit_checks=True,
+            extras=("program2", "add2", "add4", "row_us"), ridge=0.01),
+    Variant("factor+rows", fit_checks=True, extras=("row_us",), ridge=0.01),
+    Variant("factor+inference", fit_checks=True, extras=("add2", "add4"), ridge=0.01),
+    Variant("factor+epoch+inference", fit_checks=True, extras=("overhead2", "add2", "add4"), ridge=0.01),
+    Variant("factor+cpu", fit_checks=True, extras=("cpu_over", "cpu_over2", "cpu_scale"), ridge=0.01),
+    Variant("factor+inference+cpu", fit_checks=True, extras=("add2", "add4", "cpu_over", "cpu_over2", "cpu_scale"),
+            ridge=0.01),
+    Variant("factor+cpu, checks not fitted", extras=("cpu_over", "cpu_over2", "cpu_scale"), ridge=0.01),
+    Variant("factor+cpu scale", extras=("cpu_scale",), ridge=0.01),
+    Variant("factor+rows+cpu", fit_checks=True, extras=("row_us", "cpu_over", "cpu_over2", "cpu_scale"), ridge=0.01),
+    Variant("factor+rows+cpu, ridge 0.001", fit_checks=True, extras=("row_us", "cpu_over", "cpu_over2", "cpu_scale"),
+            ridge=0.001),
+    Variant("factor+rows+cpu, no ridge", fit_checks=True, extras=("row_us", "cpu_over", "cpu_over2", "cpu_scale")),
+    Variant("factor+all", fit_checks=True,
+            extras=("overhead2", "add2", "add4", "row_us", "cpu_over", "cpu_over2", "cpu_scale"), ridge=0.01),
 )
 
 
@@ -88,6 +141,27 @@ def _channel_padded(row, graph, granule: int = 16):
             f = replace(f, macs=int(round(f.macs * grow)))
         feats.append(f)
     return replace(row, features=tuple(feats))
+
+
+OUT_ROWS: dict[Path, list[int]] = {}   # per model file: output rows (H) of each epoch (out_rows)
+
+
+def out_rows(graph) -> list[int]:
+    """Per epoch, the rows of its largest output (NCHW: H; a vector: 1): the lines the NPU streams."""
+    heights = []
+    for epoch in group_epochs(graph):
+        shapes = [graph.tensors[o].shape for op in epoch.ops for o in op.outputs]
+        big = max(shapes, key=lambda s: int(np.prod(s)) if len(s) else 1)
+        heights.append(int(big[2]) if len(big) == 4 else 1)
+    return heights
+
+
+def _cpu_cycles(f, base) -> float:
+    """The Cortex-M55 cycles of a software epoch (model.epoch_cost without its fixed cost)."""
+    if f.engine != "cpu":
+        return 0.0
+    per = base.cpu_cycles_per_element.get(f.kind, base.cpu_cycles_per_element["default"])
+    return per * max(f.out_elements, f.in_elements)
 
 
 def published_weight_bytes(bench: Path) -> dict[str, float]:
@@ -129,12 +203,18 @@ class Model:
     def __init__(self, rows, base, clocks, v: Variant):
         self.v, self.base, self.clocks = v, base, clocks
         self.params = [p for p in PARAMS if v.factor or p[0] != "tool_version_factor.2"]
-        if v.extra:
-            self.params.append((v.extra,) + EXTRA[v.extra])
+        for name in ((v.extra,) if v.extra else ()) + v.extras:
+            self.params.append((name,) + EXTRA[name])
         self.names = [p[0] for p in self.params]
         self.lo, self.hi = np.log([p[2] for p in self.params]), np.log([p[3] for p in self.params])
         self.a = _arrays(rows, base, clocks)
         self.v20 = np.array([r.tool_version.startswith("2.0") for r in rows])
+        self.rows_out = np.array([h for r in rows for f, h in zip(r.features, OUT_ROWS[r.onnx])
+                                  if f.engine == "npu"], float)
+        self.cpu_cycles_us = np.array([sum(_cpu_cycles(f, base) for f in r.features) for r in rows]) / clocks.cpu_mhz
+        self.cpu_epochs = np.array([sum(f.engine == "cpu" for f in r.features) for r in rows], float)
+        self.z0 = np.log([p[1] for p in self.params])
+        self.ridged = np.array([p[0] in v.extras for p in self.params])
 
     def values(self, z):
         return dict(zip(self.names, np.exp(np.clip(z, self.lo, self.hi))))
@@ -150,14 +230,22 @@ class Model:
         t = np.maximum(compute, a.memory_us) + a.splits * per_epoch
         if "program2" in vals:      # the CPU programs each epoch while the NPU runs the previous one
             t = np.where(self.v20[a.row], np.maximum(t, a.splits * vals["program2"]), t)
-        total = (np.bincount(a.row, weights=t, minlength=len(a.cpu_us)) + a.cpu_us) / 1000.0
+        v2 = a.version2[a.row]
+        t = t + a.splits * self.rows_out * (vals.get("row_us", 0.0) + np.where(v2, vals.get("row2_us", 0.0), 0.0))
+        cpu = a.cpu_us
+        if "cpu_over" in vals or "cpu_scale" in vals or "cpu_over2" in vals:
+            over = np.where(a.version2, vals.get("cpu_over2", 0.0), 0.0) + vals.get("cpu_over", self.base.cpu_epoch_overhead_us)
+            cpu = self.cpu_cycles_us * vals.get("cpu_scale", 1.0) + self.cpu_epochs * over
+        total = (np.bincount(a.row, weights=t, minlength=len(a.cpu_us)) + cpu) / 1000.0
         factor = vals.get("tool_version_factor.2", 1.0)
-        return np.where(a.version2, total * factor + vals.get("add2", 0.0) + self.v.add_ms, total)
+        return np.where(a.version2, total * factor + vals.get("add2", 0.0) + self.v.add_ms,
+                        total + vals.get("add4", 0.0))
 
     def fit(self, measured: np.ndarray):
         def f(z):
             return float(np.mean(np.log(self.predict(z) / measured) ** 2)) + \
-                float(np.sum((z - np.clip(z, self.lo, self.hi)) ** 2))
+                float(np.sum((z - np.clip(z, self.lo, self.hi)) ** 2)) + \
+                self.v.ridge * float(np.sum(((z - self.z0) * self.ridged) ** 2))
         best = None
         for s in self.v.stream_starts:
             z = np.log([s if p[0] == "out_elems_per_cycle.stream" else p[1] for p in self.params])
@@ -170,27 +258,43 @@ class Model:
         return best[0]
 
 
-def fit_predict(train, test, base, clocks, v: Variant) -> np.ndarray:
-    z = Model(train, base, clocks, v).fit(np.array([r.measured_ms for r in train]))
+def fit_predict(train, test, base, clocks, v: Variant, fitted: dict | None = None) -> np.ndarray:
+    model = Model(train, base, clocks, v)
+    z = model.fit(np.array([r.measured_ms for r in train]))
+    if fitted is not None:
+        fitted.update(model.values(z))
     return Model(test, base, clocks, v).predict(z)
 
 
 def score(rows, base, clocks, v: Variant) -> dict:
     usable = [r for r in rows if r.name not in EXCLUDED and (v.fit_checks or r.kind != "check")]
-    fitted = fit_predict(usable, usable, base, clocks, v)
+    values: dict[str, float] = {}
+    fitted = fit_predict(usable, usable, base, clocks, v, values)
     err_all = fitted / np.array([r.measured_ms for r in usable]) - 1
+    train, test_split = held_out(usable)
+    split = fit_predict(train, test_split, base, clocks, v) / np.array([r.measured_ms for r in test_split]) - 1
     loo: dict[str, tuple[float, str]] = {}
+    fams: dict[str, list[float]] = {}
     for r in usable:
-        if r.kind != "model":
+        if r.kind not in ("model", "layer"):
             continue
         test = [r] + [x for x in rows if x.kind == "check" and x.name.split(" @ ")[0] == r.name]
         pred = fit_predict([x for x in usable if x.name.split(" @ ")[0] != r.name], test, base, clocks, v)
         for x, p in zip(test, pred):
-            loo[x.name] = (p / x.measured_ms - 1, "check" if x.kind == "check" else x.tool_version[0])
-    bias = {k: 100 * float(np.mean([e for e, g in loo.values() if g == k])) for k in ("2", "4", "check")}
-    models = [e for e, g in loo.values() if g != "check"]
+            group = "check" if x.kind == "check" else ("L" if x.kind == "layer" else "") + x.tool_version[:3]
+            loo[x.name] = (p / x.measured_ms - 1, group)
+            fams.setdefault(family(x) + (" (check)" if x.kind == "check" else ""), []).append(p / x.measured_ms - 1)
+    groups = ("2.0", "4.0", "check", "L4.0", "L2.2")
+    bias = {k: 100 * float(np.mean([e for e, g in loo.values() if g == k])) for k in groups}
+    models = [e for e, g in loo.values() if g in ("2.0", "4.0")]
+    layers = [e for e, g in loo.values() if g.startswith("L")]
+    fam_bias = {k: 100 * float(np.mean(e)) for k, e in fams.items()}
+    worst = max(fam_bias, key=lambda k: abs(fam_bias[k]))
     return {"fit": 100 * float(np.mean(np.abs(err_all))), "loo": 100 * float(np.mean(np.abs(models))),
-            "bias": bias, "rows": {n: 100 * loo[n][0] for n in REPORTED if n in loo}}
+            "split": 100 * float(np.mean(np.abs(split))), "loo_layers": 100 * float(np.mean(np.abs(layers))),
+            "bias": bias, "rows": {n: 100 * loo[n][0] for n in REPORTED if n in loo},
+            "families": fam_bias, "values": values, "over10": sum(abs(b) > 10 for b in fam_bias.values()),
+            "worst": f"{worst} {fam_bias[worst]:+.1f} %"}
 
 
 def main() -> int:
@@ -198,20 +302,31 @@ def main() -> int:
     ap.add_argument("--bench", type=Path, required=True,
                     help="ST's measurements (a folder like ../shared/benchmarks/stm32n6, as for fit-latency)")
     ap.add_argument("names", nargs="*", help="variants to run (default: all)")
+    ap.add_argument("--target", default="stm32n6",
+                    help="target name or target.toml (a copy with other Cortex-M55 cycles: the sensitivity)")
+    ap.add_argument("--families", action="store_true", help="print every family's leave-one-out bias too")
     args = ap.parse_args()
-    target = load_target("stm32n6")
+    target = load_target(args.target)
     base = pipeline.latency_fit_start(target)
     clocks = clocks_of(target, "dk-overdrive")
     rows = pipeline.benchmark_rows(args.bench)
+    for r in rows:
+        if r.onnx not in OUT_ROWS:
+            OUT_ROWS[r.onnx] = out_rows(pipeline.load_int8(r.onnx)[0])
     chosen = [v for v in VARIANTS if not args.names or v.name in args.names]
-    print("| variant | fit, all rows | leave-one-out | bias 2.0.0 | bias 4.x | bias check rows | "
-          "EfficientNet-LC | ST FD-MobileNet | ST SSD-MobileNetV1 | YOLOX-nano |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| variant | fit, all rows | held-back zoo | LOO zoo | LOO layers | bias 2.0.0 | bias 4.0.0 | "
+          "bias check rows | bias layers 4.0.0 | bias layer 2.2.0 | EfficientNet-LC | ST FD-MobileNet | "
+          "ST SSD-MobileNetV1 | YOLOX-nano | families > 10 % | worst family |")
+    print("|---|" + "---:|" * 15 + "---|")
     for v in chosen:
         s = score(rows_for(rows, v.transform, args.bench), base, clocks, v)
-        cells = [f"{s['fit']:.1f} %", f"{s['loo']:.1f} %"] + [f"{s['bias'][k]:+.1f} %" for k in ("2", "4", "check")]
-        cells += [f"{s['rows'].get(n, math.nan):+.1f} %" for n in REPORTED]
+        cells = [f"{s[k]:.1f} %" for k in ("fit", "split", "loo", "loo_layers")]
+        cells += [f"{s['bias'][k]:+.1f} %" for k in ("2.0", "4.0", "check", "L4.0", "L2.2")]
+        cells += [f"{s['rows'].get(n, math.nan):+.1f} %" for n in REPORTED] + [str(s["over10"]), s["worst"]]
         print(f"| {v.name} | " + " | ".join(cells) + " |", flush=True)
+        if args.families:
+            print("  " + "; ".join(f"{k} {b:+.1f}" for k, b in sorted(s["families"].items())), flush=True)
+            print("  fit on all rows: " + ", ".join(f"{k} {x:.4g}" for k, x in s["values"].items()), flush=True)
     return 0
 
 
