@@ -67,22 +67,24 @@ def kernel_scratch(qgraph: Graph, target: Target, kernels: str | None = None, cm
 
 
 def plan_model(qgraph: Graph, target: Target, tile: str = "auto", max_activations: int | None = None,
-               profile: str | None = None, scratch: Mapping[str, int] | None = None) -> Plan:
+               profile: str | None = None, scratch: Mapping[str, int] | None = None, share_io: bool = False) -> Plan:
     """The plan; with ``max_activations`` the fastest candidate within it, priced by the latency model;
-    ``scratch``: the kernels' working memory per op (kernel_scratch)."""
+    ``scratch``: the kernels' working memory per op (kernel_scratch); ``share_io`` (compile --share-io):
+    intermediates may reuse the input/output bytes, else those are live from the first step to the last."""
     from .cost import pricer
 
     price = pricer(qgraph, target, profile) if max_activations is not None else None
-    return plan_graph(qgraph, target, tile=tile, max_activations=max_activations, price=price, scratch=scratch)
+    return plan_graph(qgraph, target, tile=tile, max_activations=max_activations, price=price, scratch=scratch,
+                      share_io=share_io)
 
 
 def frontier(qgraph: Graph, target: Target, tile: str = "auto", profile: str | None = None,
-             scratch: Mapping[str, int] | None = None):
+             scratch: Mapping[str, int] | None = None, share_io: bool = False):
     """The memory/latency frontier of the candidate plans (plan.frontier), priced by the latency model."""
     from .cost import pricer
     from .plan.frontier import plan_frontier
 
-    return plan_frontier(qgraph, target, pricer(qgraph, target, profile), tile, scratch=scratch)
+    return plan_frontier(qgraph, target, pricer(qgraph, target, profile), tile, scratch=scratch, share_io=share_io)
 
 
 def plan_and_estimate(qgraph: Graph, target: Target, tile: str = "auto", profile: str | None = None,
@@ -164,6 +166,8 @@ class Build:
     dump_ir: Path | None = None
     verify_on: str | None = None
     backend: Any = None            # codegen.backend.Backend: the kernel library (chosen once, up front)
+    dropin: Any = None             # codegen.dropin.DropIn: the C name, arena mode, weight placement
+    share_io: bool = False         # intermediates may reuse the input/output bytes (--share-io)
     log: Callable[[str], None] = print
     graph: Graph | None = None
     from_qdq: bool = False         # the model is QDQ: its scales are kept, no calibration
@@ -299,12 +303,12 @@ def stage_plan(b: Build) -> None:
     from .plan.frontier import frontier_to_json
 
     scratch = b.backend.scratch_map(b.qgraph, b.params)
-    b.plan = plan_model(b.qgraph, b.target, b.tile, b.budgets.get("activations"), b.profile, scratch)
+    b.plan = plan_model(b.qgraph, b.target, b.tile, b.budgets.get("activations"), b.profile, scratch, b.share_io)
     _write(b.out / "plan.json", _json(plan_to_json(b.plan)))
     _write(b.out / "frontier.json", _json({"tile_mode": b.tile, "chosen_peak_bytes": b.plan.activations_peak_bytes,
                                            "max_activations": b.budgets.get("activations"),
                                            "points": frontier_to_json(frontier(b.qgraph, b.target, b.tile,
-                                                                               b.profile, scratch))}))
+                                                                               b.profile, scratch, b.share_io))}))
     _write(b.out / "memory.svg", plan_to_svg(b.plan, b.target))
     memory_limits = {k: v for k, v in b.budgets.items() if k in ("activations", "weights")}
     if memory_limits:
@@ -325,8 +329,9 @@ def stage_codegen(b: Build) -> None:
     from .codegen.compile import write_build, write_size_report
 
     cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
-    b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost, backend=b.backend)
-    b.sizes = write_size_report(b.out, b.generated.arenas).get("sizes")
+    b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost, backend=b.backend,
+                              dropin=b.dropin, share_io=b.share_io)
+    b.sizes = write_size_report(b.out, b.generated.arenas, b.dropin.arena == "static").get("sizes")
 
 
 def stage_verify(b: Build) -> None:
@@ -412,11 +417,16 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
                   budgets: Mapping[str, float] | None = None, verify_on: str | None = None,
                   stop_after: str | None = None, dump_ir: str | Path | None = None, force: bool = False,
                   kernels: str | None = None, cmsis_nn: str | Path | None = None,
-                  cmsis_core: str | Path | None = None, log: Callable[[str], None] = print) -> dict[str, Any]:
+                  cmsis_core: str | Path | None = None, name: str | None = None, arena: str = "static",
+                  weights_in_sram: bool = False, share_io: bool = False,
+                  log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the stages into a temporary folder beside ``out_dir``, then move it into place.
 
     ``kernels`` ("portable", "cmsis-nn", None = the target's default) and ``cmsis_nn`` /
     ``cmsis_core`` (else CMSIS_NN_PATH / CMSIS_CORE_PATH) choose the C kernel library.
+    ``name`` (default: from the model file name) prefixes the C symbols of BUILD/c; ``arena``
+    "static" or "external" (NAME_init_arena); ``weights_in_sram``: weights copied from flash
+    by NAME_init(); ``share_io``: intermediates may reuse the input/output bytes.
 
     A failure at any stage (or an interrupt) leaves ``out_dir`` as it was: the
     temporary folder is removed and a previous good build is never touched.
@@ -424,8 +434,12 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
     holds BUILD_MARKER), unless ``force``; never when it holds the model, the
     calibration data or the current folder (fileio.check_replaceable_dir).
     """
+    from .codegen.dropin import DropIn, check_arena, check_name, name_from_model
+
     if stop_after is not None and stop_after not in STOP_POINTS:
         raise BadInputError(f"--stop-after {stop_after!r}: choose one of {list(STOP_POINTS)}")
+    dropin = DropIn(check_name(name) if name is not None else name_from_model(model), check_arena(arena),
+                    bool(weights_in_sram))
     real_out = check_replaceable_dir(out_dir, BUILD_MARKER, {"model": model, "calibration data": calibration,
                                                              "--dump-ir folder": dump_ir}, force=force)
     out = Path(out_dir)
@@ -438,7 +452,7 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
     b = Build(model=Path(model), out=tmp, target=target,
               input_shapes=input_shapes, calibration=Path(calibration) if calibration else None,
               samples=samples, observer=observer, tile=tile, profile=profile, budgets=dict(budgets or {}),
-              dump_ir=dump, verify_on=verify_on, backend=backend, log=log)
+              dump_ir=dump, verify_on=verify_on, backend=backend, dropin=dropin, share_io=bool(share_io), log=log)
     try:
         _write(tmp / BUILD_MARKER, MARKER_TEXT)
         for name, stage in STAGES:

@@ -1,13 +1,19 @@
 /* Linker script for QEMU's mps3-an547 (Cortex-M55). QEMU models ITCM at 0x0 (512 KB),
  * DTCM at 0x20000000 (512 KB) and DDR at 0x60000000; the model's weights and arenas are
  * large, so everything but the vectors, code and stack goes to DDR. The arenas keep the
- * sizes the plan gives; only their base addresses differ from the STM32N6. */
+ * sizes the plan gives; only their base addresses differ from the STM32N6.
+ * FLASH is the board's QSPI window at 0x28000000, a ROM in QEMU (writes are ignored): the load
+ * address of weights built with --weights-in-sram, which NAME_init() copies to their run address
+ * in DDR. gd_sections.ld INCLUDEs the NAME_sections.ld of such builds (empty otherwise). */
 MEMORY
 {
-    ITCM (rx)  : ORIGIN = 0x00000000, LENGTH = 512K
-    DTCM (rw)  : ORIGIN = 0x20000000, LENGTH = 512K
-    DDR  (rwx) : ORIGIN = 0x60000000, LENGTH = 256M
+    ITCM  (rx)  : ORIGIN = 0x00000000, LENGTH = 512K
+    FLASH (rx)  : ORIGIN = 0x28000000, LENGTH = 8M
+    DTCM  (rw)  : ORIGIN = 0x20000000, LENGTH = 512K
+    DDR   (rwx) : ORIGIN = 0x60000000, LENGTH = 256M
 }
+REGION_ALIAS("GD_WEIGHTS_RUN", DDR);
+REGION_ALIAS("GD_WEIGHTS_LOAD", FLASH);
 
 ENTRY(reset_handler)
 
@@ -35,6 +41,7 @@ SECTIONS
         __data_end__ = .;
     } > DDR
     __data_load__ = LOADADDR(.data);
+    INCLUDE gd_sections.ld
     .bss (NOLOAD) : {
         . = ALIGN(16);
         __bss_start__ = .;

@@ -5,9 +5,11 @@ BUILD ?= ../..
 CC = arm-none-eabi-gcc
 CFLAGS = -std=c99 -Wall -Wextra -Werror -pedantic -ffp-contract=off -mcpu=cortex-m55 -mthumb \
          -mfloat-abi=hard -O2 -ffunction-sections -fdata-sections -DGD_USE_SECTIONS \
-         -I$(BUILD) -I$(BUILD)/kernels $(EXTRA_CFLAGS)
-LDFLAGS = -nostdlib -nostartfiles -T stm32n6.ld -Wl,--gc-sections -Wl,-Map=model.map
-SRCS = startup_stm32n6.c board.c main.c $(BUILD)/gd_model.c $(BUILD)/gd_weights.c $(wildcard $(BUILD)/kernels/*.c)
+         -I$(BUILD)/c -I$(BUILD)/harness $(EXTRA_CFLAGS)
+LDFLAGS = -nostdlib -nostartfiles -L$(BUILD)/c -T stm32n6.ld -Wl,--gc-sections -Wl,-Map=model.map
+# BUILD/c holds only the firmware C (the model, its weights and kernels); with the cmsis-nn back end
+# add the CMSIS-NN sources of BUILD/c/*.mk (CMSIS_NN_PATH) to SRCS and its Include/ to CFLAGS.
+SRCS = startup_stm32n6.c board.c main.c $(wildcard $(BUILD)/c/*.c)
 
 model.elf: $(SRCS) stm32n6.ld
 	$(CC) $(CFLAGS) $(LDFLAGS) $(SRCS) -o $@ -lm -lc -lgcc

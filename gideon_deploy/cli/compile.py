@@ -5,7 +5,8 @@ import click
 
 from .. import pipeline
 from ..plan.planner import TILE_MODES
-from .options import COUNT, LIMIT_MS, SIZE, input_shape_option, kernel_options, parse_input_shapes
+from ..codegen.dropin import check_name
+from .options import COUNT, LIMIT_MS, SIZE, as_usage_error, input_shape_option, kernel_options, parse_input_shapes
 
 
 @click.command("compile")
@@ -39,18 +40,33 @@ from .options import COUNT, LIMIT_MS, SIZE, input_shape_option, kernel_options, 
               help="Write the IR text after every pass into this folder.")
 @click.option("--force", is_flag=True,
               help="Replace -o even when it is a folder compile did not write (never one holding the model).")
+@click.option("--name", default=None,
+              help="C name of the model: prefixes every symbol and macro of BUILD/c (NAME_init, NAME_run, "
+                   "NAME_INPUT0_SIZE, ...) [default: the model file name as a C identifier].")
+@click.option("--arena", type=click.Choice(["static", "external"]), default="static", show_default=True,
+              help="static: one static arena per memory pool; external: the application passes one buffer "
+                   "to NAME_init_arena(buffer, bytes).")
+@click.option("--weights-in-sram", is_flag=True,
+              help="Weights in a section with its run address in SRAM and its load address in flash, "
+                   "copied by NAME_init() (default: const, in flash).")
+@click.option("--share-io", is_flag=True,
+              help="Let intermediate tensors reuse the bytes of the inputs and outputs (a smaller arena; "
+                   "a run then overwrites its input).")
 @kernel_options
 @input_shape_option
 def compile_cmd(model, target_name, out_dir, calibration, samples, observer, tile, profile, budget_activations,
-                budget_weights, budget_latency_ms, verify_on, stop_after, dump_ir, force, kernels, cmsis_nn, cmsis_core,
-                input_shapes) -> None:
+                budget_weights, budget_latency_ms, verify_on, stop_after, dump_ir, force, name, arena,
+                weights_in_sram, share_io, kernels, cmsis_nn, cmsis_core, input_shapes) -> None:
     """Compile MODEL (float ONNX) to int8 C: fold, quantize, plan, estimate, generate (and verify)."""
+    if name is not None:
+        as_usage_error(check_name, name)
     limits = {"activations": budget_activations, "weights": budget_weights, "latency_ms": budget_latency_ms}
     budgets = {k: v for k, v in limits.items() if v is not None}
     summary = pipeline.compile_model(
         model, out_dir, target_name, input_shapes=parse_input_shapes(input_shapes), calibration=calibration,
         samples=samples, observer=observer, tile=tile, profile=profile, budgets=budgets, verify_on=verify_on,
         stop_after=stop_after, dump_ir=dump_ir, force=force, kernels=kernels, cmsis_nn=cmsis_nn, cmsis_core=cmsis_core,
+        name=name, arena=arena, weights_in_sram=weights_in_sram, share_io=share_io,
         log=lambda line: click.echo(line, err=True))
     click.echo(pipeline.format_summary(summary), nl=False)
     click.echo("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["seconds"].items()))

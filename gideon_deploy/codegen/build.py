@@ -23,20 +23,35 @@ import numpy as np
 
 from ..errors import BadInputError, InternalError
 from .cmsis_lib import ENV_CORE, ENV_NN, locate, open_cmsis_nn
+from .dropin import C_DIR
 from .toolchain import (ARM_FLAGS, HOST_FLAGS, LIBRARY_ARM_FLAGS, LIBRARY_HOST_FLAGS, SANITIZE_FLAGS,
                         SANITIZER_ENV, find_tool, run_process, run_tool)
 
 QEMU_TIMEOUT_S = 1800
 
 
+def c_sources(build: Path) -> list[Path]:
+    """The firmware C of a build: every .c file of BUILD/c (it holds nothing else)."""
+    sources = sorted((build / C_DIR).glob("*.c"))
+    if not sources:
+        raise BadInputError(f"{build / C_DIR} holds no C sources: {build} is not a complete gideon-deploy build "
+                            "(run `gideon-deploy compile` again)")
+    return sources
+
+
 def model_sources(build: Path) -> list[Path]:
-    sources = [build / "gd_model.c", build / "gd_weights.c", build / "harness" / "gd_harness.c"]
-    sources += sorted((build / "kernels").glob("*.c"))
-    for s in sources:
+    """BUILD/c's sources and the verification harness."""
+    harness = build / "harness" / "gd_harness.c"
+    for s in (harness, build / "harness" / "gd_model.h"):
         if not s.is_file():
             raise BadInputError(f"{s} is missing: {build} is not a complete gideon-deploy build "
                                 "(run `gideon-deploy compile` again)")
-    return sources
+    return c_sources(build) + [harness]
+
+
+def include_flags(build: Path) -> list[str]:
+    """BUILD/c and BUILD/harness (the harness's gd_model.h names for the prefixed API)."""
+    return [f"-I{build / C_DIR}", f"-I{build / 'harness'}"]
 
 
 def kernel_library(build: Path):
@@ -99,9 +114,9 @@ def build_host(build: Path, out: Path, layers: bool = False) -> Path:
     for src in model_sources(build):
         obj = out.parent / f"{out.name}_{src.parent.name}_{src.stem}.o"
         flags = list(HOST_FLAGS)
-        if src.name == "gd_model.c":
+        if src.parent.name == C_DIR and not src.name.startswith("gd_") and not src.name.endswith("_weights.c"):
             flags = [f for f in flags if f not in ("-O2", "-g1")] + ["-O1", "-g0"]
-        run_tool([gcc, *flags, *defines, f"-I{build}", f"-I{build / 'kernels'}", *includes, "-c", str(src),
+        run_tool([gcc, *flags, *defines, *include_flags(build), *includes, "-c", str(src),
                   "-o", str(obj)], what=f"host build of {src.name}")
         objects.append(str(obj))
     run_tool([gcc, *SANITIZE_FLAGS, *objects, "-o", str(out), "-lm"], what="host link")
@@ -117,8 +132,9 @@ def build_qemu(build: Path, out: Path, layers: bool = False) -> Path:
     fw = qemu_dir(build)
     defines = ["-DGD_DEBUG", "-DGD_SEMIHOSTING", "-DGD_USE_SECTIONS"] + (["-DGD_LAYER_DUMP"] if layers else [])
     includes, objects = library_objects(build, out, arm=True)
-    cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, *defines, f"-I{build}", f"-I{build / 'kernels'}",
-           f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", "-T", str(fw / "mps3_an547.ld"),
+    cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, *defines, *include_flags(build),
+           f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", f"-L{fw}", f"-L{build / C_DIR}",
+           "-T", str(fw / "mps3_an547.ld"),
            f"-Wl,-Map={out.with_suffix('.map')}", "-Wl,--gc-sections",
            str(fw / "startup.c"), str(fw / "semihost.c"), *map(str, model_sources(build)), *objects,
            "-o", str(out), "-lm", "-lc", "-lgcc"]
@@ -126,14 +142,16 @@ def build_qemu(build: Path, out: Path, layers: bool = False) -> Path:
     return out
 
 
-def build_stm32n6(build: Path, out: Path) -> Path:
-    """The STM32N6570-DK stub ELF (release build: no guards), linked with the generated stm32n6.ld."""
+def build_stm32n6(build: Path, out: Path, extra: Sequence[str] = ()) -> Path:
+    """The STM32N6570-DK stub ELF (release build: no guards), linked with the generated stm32n6.ld.
+
+    ``extra``: more compiler flags (the size report's -fstack-usage)."""
     fw = build / "firmware" / "stm32n6"
-    sources = [fw / "startup_stm32n6.c", fw / "board.c", fw / "main.c", build / "gd_model.c",
-               build / "gd_weights.c", *sorted((build / "kernels").glob("*.c"))]
+    sources = [fw / "startup_stm32n6.c", fw / "board.c", fw / "main.c", *c_sources(build)]
     includes, objects = library_objects(build, out, arm=True)
-    cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, "-DGD_USE_SECTIONS", f"-I{build}", f"-I{build / 'kernels'}",
-           *includes, "-nostdlib", "-nostartfiles", "-T", str(fw / "stm32n6.ld"), "-Wl,--gc-sections",
+    cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, *extra, "-DGD_USE_SECTIONS", *include_flags(build),
+           *includes, "-nostdlib", "-nostartfiles", f"-L{build / C_DIR}", "-T", str(fw / "stm32n6.ld"),
+           "-Wl,--gc-sections",
            f"-Wl,-Map={out.with_suffix('.map')}", *map(str, sources), *objects, "-o", str(out), "-lm", "-lc", "-lgcc"]
     run_tool(cmd, what="STM32N6 build")
     return out
@@ -201,7 +219,7 @@ def size_report(elf: Path) -> dict[str, int]:
         name, size = m.group(1), int(m.group(2))
         if name.startswith(".text") or name == ".vectors":
             sizes["text"] += size
-        elif name.startswith(".rodata") or name.startswith(".gd_weights"):
+        elif name.startswith(".rodata") or name.startswith(".gd_weights") or name.endswith("_weights"):
             sizes["rodata"] += size
         elif name.startswith(".data"):
             sizes["data"] += size

@@ -27,10 +27,14 @@ from .calltext import scratch_buffer, whole_call
 from .ctext import Call, ConstArray, Struct, c_ident, c_string
 from .files import copy_tree, environment, firmware_dir
 from .postprocess import DEFAULT_THRESHOLD, keypoint_config
+from .dropin import (ARENA_ALIGN, C_DIR, GUARD_BYTES, DropIn, copy_kernels, external_layout, harness_alias,
+                     write_build_files)
 from .schedule import band_schedule
 from .slots import TensorSlot, arena_sizes, array_alignment, array_pools, tensor_slots
 
-TEMPLATES = ("gd_model.h", "gd_model.c", "gd_memory_map.h", "gd_weights.h", "gd_weights.c", "gd_section.h")
+# template -> the file it writes in BUILD/c ({name}: the model's C name, --name)
+TEMPLATES = {"gd_model.h": "{name}.h", "gd_model.c": "{name}.c", "gd_memory_map.h": "{name}_memory_map.h",
+             "gd_weights.h": "{name}_weights.h", "gd_weights.c": "{name}_weights.c", "gd_section.h": "gd_section.h"}
 
 
 @dataclass
@@ -47,18 +51,22 @@ class Generated:
 
 def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, out_dir: str | Path,
              cost: Mapping[str, float] | None = None, threshold: float | str = DEFAULT_THRESHOLD,
-             backend: Backend = PORTABLE) -> Generated:
-    """Write the C sources of ``qgraph`` to ``out_dir`` (created).
+             backend: Backend = PORTABLE, dropin: DropIn | None = None, share_io: bool = False) -> Generated:
+    """Write the C sources of ``qgraph`` to ``out_dir``/c (created), the harness beside it.
 
     ``cost``: op name -> estimated seconds (call-site comments); ``threshold``: the keypoint
-    score threshold of the C post-processing, a float or "adaptive".
+    score threshold of the C post-processing, a float or "adaptive"; ``dropin``: the C name,
+    arena mode and weight placement (dropin.py); ``share_io``: the plan lets intermediates
+    reuse the input/output bytes (said in the header).
     """
+    d = dropin or DropIn()
     out = Path(out_dir)
-    (out / "kernels").mkdir(parents=True, exist_ok=True)
+    cdir = out / C_DIR
+    cdir.mkdir(parents=True, exist_ok=True)
     check_int8(qgraph)
     slots = tensor_slots(qgraph, plan)
     arenas = arena_sizes(plan, slots)
-    calls = {op.name: backend.bind(qgraph, op, params[op.name], f"op{i}")
+    calls = {op.name: backend.bind(qgraph, op, params[op.name], f"{d.name}_op{i}")
              for i, op in enumerate(qgraph.ops)}
     check_scratch(calls, slots, plan)
     kernels = backend.manifest([c for name in plan.order for c in calls[name]])
@@ -70,22 +78,43 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
     ctx = context(qgraph, plan, target, slots, arenas, sites, arrays, structs, tables, layers, pools_of)
     ctx["kp"] = keypoint_config(qgraph, threshold)
     ctx["kernels"] = kernels
+    ctx.update(dropin_context(d, arenas, share_io))
+    for a in ctx["arenas"]:
+        a["start"], a["start_debug"] = ctx["arena_starts"][a["pool"]], ctx["arena_starts_debug"][a["pool"]]
     env = environment()
-    files = []
-    for name in TEMPLATES:
-        (out / name).write_text(env.get_template(name + ".j2").render(**ctx))
-        files.append(name)
-    files += copy_tree(templates_dir() / "kernels", out / "kernels", "kernels")
+    files, rendered = [], {}
+    for template, pattern in TEMPLATES.items():
+        name = pattern.format(name=d.name)
+        rendered[name] = env.get_template(template + ".j2").render(**ctx)
+        (cdir / name).write_text(rendered[name])
+        files.append(f"{C_DIR}/{name}")
+    files += copy_kernels(templates_dir() / "kernels", cdir, d, rendered[f"{d.name}.c"])
     files += copy_tree(templates_dir() / "harness", out / "harness", "harness")
+    (out / "harness" / "gd_model.h").write_text(harness_alias(d, rendered[f"{d.name}.h"]))
+    files.append("harness/gd_model.h")
     files += copy_tree(firmware_dir() / "qemu-mps3-an547", out / "firmware" / "qemu-mps3-an547",
                        "firmware/qemu-mps3-an547", skip=("hello.c",))
     manifest = build_manifest(qgraph, plan, target, slots, arenas, layers, ctx["weights_bytes"])
+    c_sources = sorted(f.split("/", 1)[1] for f in files if f.startswith(C_DIR + "/") and f.endswith(".c"))
+    files += write_build_files(cdir, d, ctx["model_name"], __version__, c_sources, kernels)
+    manifest["c"] = {"dir": C_DIR, "name": d.name, "arena": d.arena, "weights_in_sram": d.weights_in_sram,
+                     "share_io": share_io, "sources": c_sources}
     manifest["keypoints"] = ctx["kp"]
     manifest["weight_pools"] = sorted(set(pools_of.values()))
     manifest["kernels"] = kernels
     (out / "gd_build.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     files.append("gd_build.json")
     return Generated(out, files, arenas, ctx["weights_bytes"], sum(len(s["lines"]) for s in sites), manifest)
+
+
+def dropin_context(d: DropIn, arenas: Mapping[str, int], share_io: bool) -> dict:
+    """The template values of the drop-in options: names, the external arena's layout."""
+    starts, total = external_layout(dict(arenas), 0)
+    starts_debug, total_debug = external_layout(dict(arenas), GUARD_BYTES)
+    return {"name": d.name, "NAME": d.upper, "external": d.arena == "external", "share_io": share_io,
+            "weights_in_sram": d.weights_in_sram, "wconst": "" if d.weights_in_sram else "const ",
+            "arena_align": ARENA_ALIGN, "guard": GUARD_BYTES, "external_bytes": total,
+            "external_bytes_debug": total_debug, "arena_starts": starts, "arena_starts_debug": starts_debug}
 
 
 def check_scratch(calls: Mapping[str, list[Call]], slots: Mapping[str, TensorSlot], plan: Any) -> None:

@@ -27,6 +27,18 @@ def linker_regions(plan: Any, target: Any, generated: Any) -> list[dict]:
     return regions
 
 
+def sram_weights(target: Any, generated: Any, app: str) -> dict | None:
+    """--weights-in-sram on the STM32N6: run region = the writable pool with the most room left
+    after its arena, load region = the read-only (flash) pool."""
+    c = generated.manifest.get("c", {})
+    if not c.get("weights_in_sram"):
+        return None
+    flash = [n for n, p in sorted(target.pools.items()) if p.read_only]
+    room = {n: p.size - generated.arenas.get(n, 0) for n, p in target.pools.items() if not p.read_only}
+    run = max(sorted(room), key=lambda n: room[n]) if room else app
+    return {"run": run, "load": flash[0] if flash else run, "script": f"{c['name']}_sections.ld"}
+
+
 def write_firmware(out: Path, qgraph: Graph, plan: Any, target: Any, generated: Any) -> list[str]:
     dst = out / "firmware" / "stm32n6"
     files = copy_tree(firmware_dir() / "stm32n6", dst, "firmware/stm32n6")
@@ -38,7 +50,12 @@ def write_firmware(out: Path, qgraph: Graph, plan: Any, target: Any, generated: 
     app = APP_POOL if APP_POOL in target.pools else sorted(target.pools)[0]
     text = environment("firmware").get_template("stm32n6.ld.j2").render(
         model_name=c_string(qgraph.name), target_name=target.name, app=app,
-        regions=linker_regions(plan, target, generated))
+        regions=linker_regions(plan, target, generated), sram_weights=sram_weights(target, generated, app))
     (dst / "stm32n6.ld").write_text(text)
     files.append("firmware/stm32n6/stm32n6.ld")
+    c = generated.manifest.get("c", {})
+    if c.get("weights_in_sram"):   # the QEMU runner's mps3_an547.ld INCLUDEs gd_sections.ld
+        (out / "firmware" / "qemu-mps3-an547" / "gd_sections.ld").write_text(
+            f"/* gd_sections.ld - INCLUDEd by mps3_an547.ld: model {c['name']} has its weights in SRAM. */\n"
+            f"INCLUDE {c['name']}_sections.ld\n")
     return files

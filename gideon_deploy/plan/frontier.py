@@ -54,8 +54,9 @@ def pareto(points: list[FrontierPoint]) -> list[FrontierPoint]:
 
 
 def plan_frontier(graph: Graph, target: Target, price: Callable[[Plan], float], tile: str = "auto",
-                  beam: int | None = None, scratch: Mapping[str, int] | None = None) -> list[FrontierPoint]:
-    plans = Planner(graph, target, beam, scratch=scratch).candidates(tile)
+                  beam: int | None = None, scratch: Mapping[str, int] | None = None,
+                  share_io: bool = True) -> list[FrontierPoint]:
+    plans = Planner(graph, target, beam, scratch=scratch, share_io=share_io).candidates(tile)
     return pareto([point_of(p, float(price(p))) for p in plans])
 
 

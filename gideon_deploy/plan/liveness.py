@@ -62,9 +62,14 @@ def op_steps(graph: Graph) -> list[Step]:
 
 
 def compute_lifetimes(steps: Sequence[Step], root: Mapping[str, str], graph_inputs: Iterable[str],
-                      graph_outputs: Iterable[str]) -> dict[str, Lifetime]:
-    """Lifetime of every buffer (named by its root tensor) and of every scratch buffer."""
+                      graph_outputs: Iterable[str], share_io: bool = True) -> dict[str, Lifetime]:
+    """Lifetime of every buffer (named by its root tensor) and of every scratch buffer.
+
+    ``share_io`` False: the graph's inputs and outputs are live from the first step to the
+    last, so no other tensor ever uses their bytes (the application may fill the next
+    input, or read the last output, while a run goes on)."""
     last = len(steps) - 1
+    graph_inputs, graph_outputs = list(graph_inputs), list(graph_outputs)
     start: dict[str, int] = {root[n]: 0 for n in graph_inputs}
     end: dict[str, int] = dict(start)
     for k, step in enumerate(steps):
@@ -79,6 +84,10 @@ def compute_lifetimes(steps: Sequence[Step], root: Mapping[str, str], graph_inpu
     for t in graph_outputs:
         if t in root:
             end[root[t]] = last
+    if not share_io:
+        for t in graph_inputs + graph_outputs:
+            if t in root and root[t] in start:
+                start[root[t]], end[root[t]] = 0, last
     return {b: Lifetime(start[b], end[b]) for b in start}
 
 

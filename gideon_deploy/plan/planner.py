@@ -45,12 +45,12 @@ class Planner:
     """The inputs every decision shares: graph, target, alignment, order beam, weights policy."""
 
     def __init__(self, graph: Graph, target: Target, beam: int | None = None, weights_policy: str | None = None,
-                 scratch: Mapping[str, int] | None = None):
+                 scratch: Mapping[str, int] | None = None, share_io: bool = True):
         self.graph, self.target, self.beam = graph, target, beam
         self.primary = target.activation_pools()[0]
         self.align = self.primary.alignment
         self.policy = weights_policy or target.weights_policy
-        self.untiled = best_schedule(graph, (), self.align, beam, scratch)
+        self.untiled = best_schedule(graph, (), self.align, beam, scratch, share_io)
 
     def plan(self, s: Schedule, tile: str) -> Plan:
         return assemble_plan(self.graph, self.target, s, self.untiled, tile, self.policy)
@@ -60,7 +60,8 @@ class Planner:
         return stream_stem(self.graph, self.target, self.untiled, self.align, self.beam) or self.untiled
 
     def everything(self) -> Schedule:
-        return tile_everything(self.graph, self.align, self.beam, self.untiled.inplace, self.untiled.scratch)
+        return tile_everything(self.graph, self.align, self.beam, self.untiled.inplace, self.untiled.scratch,
+                               self.untiled.share_io)
 
     def default(self, tile: str) -> Plan:
         if tile == "off":
@@ -114,12 +115,14 @@ def structural_price(plan: Plan) -> float:
 
 def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | None = None,
                weights_policy: str | None = None, max_activations: int | None = None,
-               price: Price | None = None, scratch: Mapping[str, int] | None = None) -> Plan:
+               price: Price | None = None, scratch: Mapping[str, int] | None = None,
+               share_io: bool = True) -> Plan:
     """The memory plan of a (quantized) graph on ``target`` (see the module docstring);
-    ``scratch``: op -> kernel scratch bytes (the code generator's back end)."""
+    ``scratch``: op -> kernel scratch bytes (the code generator's back end); ``share_io``
+    False: no tensor reuses the bytes of a graph input or output (liveness.compute_lifetimes)."""
     if tile not in TILE_MODES:
         raise BadInputError(f"--tile {tile!r}: choose one of {list(TILE_MODES)}")
-    planner = Planner(graph, target, beam, weights_policy, scratch)
+    planner = Planner(graph, target, beam, weights_policy, scratch, share_io)
     if max_activations is None:
         return planner.default(tile)
     return choose_within(planner.candidates(tile, max_activations), max_activations, price or structural_price,

@@ -31,8 +31,9 @@ class Schedule:
     """Steps, buffer sizes and the chosen order for one tiling decision."""
 
     def __init__(self, graph: Graph, segments: Sequence[Segment], align: int, beam: int | None,
-                 inplace: bool = True, elementwise: bool = True, scratch: Mapping[str, int] | None = None):
-        self.graph, self.segments = graph, tuple(segments)
+                 inplace: bool = True, elementwise: bool = True, scratch: Mapping[str, int] | None = None,
+                 share_io: bool = True):
+        self.graph, self.segments, self.share_io = graph, tuple(segments), share_io
         self.scratch = dict(scratch or {})
         self.root = find_views(graph)
         self.offsets: dict[str, int] = {}
@@ -55,7 +56,7 @@ class Schedule:
         result, self.given_peak = choose_order(steps, self.root, self.sizes, graph.inputs, graph.outputs, beam)
         self.steps = [steps[i] for i in result.order]
         self.exact = result.exact
-        self.lifetimes = compute_lifetimes(self.steps, self.root, graph.inputs, graph.outputs)
+        self.lifetimes = compute_lifetimes(self.steps, self.root, graph.inputs, graph.outputs, share_io)
         self.sizes = {b: s for b, s in self.sizes.items() if b in self.lifetimes}
         self.peak = lower_bound(self.sizes, self.lifetimes)
 
@@ -110,10 +111,10 @@ def topological(steps: list[Step]) -> list[Step]:
 
 
 def best_schedule(graph: Graph, segments: Sequence[Segment], align: int, beam: int | None,
-                  scratch: Mapping[str, int] | None = None) -> Schedule:
+                  scratch: Mapping[str, int] | None = None, share_io: bool = True) -> Schedule:
     """With in-place concat inputs when that lowers the peak, else without."""
-    first = Schedule(graph, segments, align, beam, True, scratch=scratch)
+    first = Schedule(graph, segments, align, beam, True, scratch=scratch, share_io=share_io)
     if not first.inplace:
         return first
-    return min((first, Schedule(graph, segments, align, beam, False, scratch=scratch)),
+    return min((first, Schedule(graph, segments, align, beam, False, scratch=scratch, share_io=share_io)),
                key=lambda s: (s.peak, not s.inplace))

@@ -34,14 +34,15 @@ def stream_stem(graph: Graph, target: Target, base: Schedule, align: int, beam: 
         ops = segments[0].ops
         if not running & set(ops) and not {base.root.get(graph.op(o).outputs[0]) for o in ops[:-1]} & live:
             continue
-        s = Schedule(graph, list(base.segments) + segments, align, beam, base.inplace, scratch=base.scratch)
+        s = Schedule(graph, list(base.segments) + segments, align, beam, base.inplace, scratch=base.scratch,
+                     share_io=base.share_io)
         if s.peak < (best or base).peak:
             best = s
     return best
 
 
 def tile_everything(graph: Graph, align: int, beam: int | None, inplace: bool,
-                    scratch: Mapping[str, int] | None = None) -> Schedule:
+                    scratch: Mapping[str, int] | None = None, share_io: bool = True) -> Schedule:
     """Tile the high-resolution part of every region; the cut giving the lowest peak wins.
 
     A cut keeps the ops whose output is at least a fraction (all, 1/16, 1/8, 1/4,
@@ -60,7 +61,7 @@ def tile_everything(graph: Graph, align: int, beam: int | None, inplace: bool,
                     segments.append(min((plan_segment(graph, piece, n, f"segment{k}_{j}")
                                          for n in band_candidates(graph, piece)),
                                         key=lambda seg: (seg.line_buffer_bytes(), seg.bands)))
-        schedule = Schedule(graph, segments, align, beam, inplace, scratch=scratch)
+        schedule = Schedule(graph, segments, align, beam, inplace, scratch=scratch, share_io=share_io)
         if best is None or schedule.peak < best.peak:
             best = schedule
     return best
@@ -98,7 +99,8 @@ def tile_trajectory(graph: Graph, untiled: Schedule, capacity: int, align: int, 
             break
         bands[name] = options[0]
         segments = [plan_segment(graph, regions[r], n, r) for r, n in sorted(bands.items())]
-        current = Schedule(graph, segments, align, beam, untiled.inplace, scratch=untiled.scratch)
+        current = Schedule(graph, segments, align, beam, untiled.inplace, scratch=untiled.scratch,
+                           share_io=untiled.share_io)
         if current.peak < best.peak:
             best = current
             visited.append(current)

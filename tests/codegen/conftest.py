@@ -11,22 +11,33 @@ from gideon_deploy.target import load_target
 from .tiny import gideon_head_onnx, quantize_for_test, tiny_onnx
 
 
+TINY = "tiny"   # the C name (--name) of the tiny builds
+
+
 def tiny_build(out, tile: str = "off", threshold="0.005", h: int = 16, w: int = 24, model=None,
-               kernels: str = "portable", cmsis_nn=None):
+               kernels: str = "portable", cmsis_nn=None, name: str = TINY, arena: str = "static",
+               weights_in_sram: bool = False, share_io: bool = False):
     """Generate the tiny model (deterministic: fixed seeds; or ``model``, an ONNX proto) into ``out`` as
     `compile` would (Softmax inputs cut as quant.quantize_model does; ``kernels="cmsis-nn"`` with the
-    CMSIS-NN folder ``cmsis_nn``)."""
+    CMSIS-NN folder ``cmsis_nn``; ``name``, ``arena``, ``weights_in_sram``, ``share_io`` as compile's options)."""
     from gideon_deploy.codegen.backend import select_backend
     from gideon_deploy.codegen.compile import write_build
+    from gideon_deploy.codegen.dropin import DropIn
 
     graph = fold_model(load_proto(tiny_onnx(h=h, w=w) if model is None else model))
     qgraph, params = quantize_for_test(graph, softmax_cut=True)
     target = load_target("stm32n6")
     backend = select_backend(kernels, target, cmsis_nn and str(cmsis_nn), env={})
-    plan = plan_graph(qgraph, target, tile=tile, scratch=backend.scratch_map(qgraph, params))
+    plan = plan_graph(qgraph, target, tile=tile, scratch=backend.scratch_map(qgraph, params), share_io=share_io)
     generated = write_build(out, qgraph, params, plan, target,
-                            threshold=threshold if threshold == "adaptive" else float(threshold), backend=backend)
+                            threshold=threshold if threshold == "adaptive" else float(threshold), backend=backend,
+                            dropin=DropIn(name, arena, weights_in_sram), share_io=share_io)
     return qgraph, params, plan, generated
+
+
+def c_file(build, suffix: str = ".c", name: str = TINY):
+    """BUILD/c/<name><suffix>: the model's generated C (tiny.c, tiny.h, tiny_weights.c, ...)."""
+    return build / "c" / f"{name}{suffix}"
 
 
 @pytest.fixture(scope="session")

@@ -16,7 +16,7 @@ from gideon_deploy.codegen.toolchain import ARM_FLAGS, WARN_FLAGS, compile_arm_o
 from gideon_deploy.paths import templates_dir
 
 from .ckernels import parse_structs
-from .conftest import tiny_build
+from .conftest import TINY, c_file, tiny_build
 
 GOLDEN = Path(__file__).parent / "golden"
 REGEN = os.environ.get("GIDEON_REGEN_GOLDEN") == "1"
@@ -49,7 +49,9 @@ def golden_build(tmp_path_factory):
 
 def test_golden_files(golden_build):
     """The generated glue equals tests/codegen/golden (GIDEON_REGEN_GOLDEN=1 rewrites it)."""
-    names = list(TEMPLATES) + ["gd_build.json", "model.mpool", "firmware/stm32n6/stm32n6.ld"]
+    names = ["c/" + n.format(name=TINY) for n in TEMPLATES.values()] + [
+        "c/CMakeLists.txt", f"c/{TINY}.mk", "c/gd_prefix.h", "harness/gd_model.h",
+        "gd_build.json", "model.mpool", "firmware/stm32n6/stm32n6.ld"]
     if REGEN:
         shutil.rmtree(GOLDEN, ignore_errors=True)
         for n in names:
@@ -65,16 +67,17 @@ def test_golden_files(golden_build):
 def test_golden_compiles_strict_host(tmp_path):
     """The golden sources with the kernels build with gcc -std=c99 -Wall -Wextra -Werror -pedantic."""
     kernels = templates_dir() / "kernels"
-    for src in [GOLDEN / "gd_model.c", GOLDEN / "gd_weights.c"]:
-        run_tool(["gcc", *WARN_FLAGS, "-O2", "-DGD_DEBUG", "-DGD_LAYER_DUMP", f"-I{GOLDEN}", f"-I{kernels}",
+    for src in [c_file(GOLDEN), c_file(GOLDEN, "_weights.c")]:
+        run_tool(["gcc", *WARN_FLAGS, "-O2", "-DGD_DEBUG", "-DGD_LAYER_DUMP", f"-I{GOLDEN / 'c'}", f"-I{kernels}",
                   "-c", str(src), "-o", str(tmp_path / (src.stem + ".o"))])
 
 
 @pytest.mark.arm
 def test_golden_compiles_cortex_m55(tmp_path):
     kernels = templates_dir() / "kernels"
-    for src in [GOLDEN / "gd_model.c", GOLDEN / "gd_weights.c", *sorted(kernels.glob("*.c"))]:
-        compile_arm_object(src, tmp_path / (src.stem + ".o"), include=[GOLDEN, kernels], extra=["-DGD_USE_SECTIONS"])
+    for src in [c_file(GOLDEN), c_file(GOLDEN, "_weights.c"), *sorted(kernels.glob("*.c"))]:
+        compile_arm_object(src, tmp_path / (src.stem + ".o"), include=[GOLDEN / "c", kernels],
+                           extra=["-DGD_USE_SECTIONS"])
     assert "-mcpu=cortex-m55" in ARM_FLAGS
 
 
@@ -82,12 +85,12 @@ def test_arenas_are_the_plan(tiny_tiled):
     out, (qgraph, params, plan, generated) = tiny_tiled
     for pool, size in generated.arenas.items():
         assert size == plan.pools[pool].activations_bytes
-    text = (out / "gd_memory_map.h").read_text()
+    text = c_file(out, "_memory_map.h").read_text()
     for pool, size in generated.arenas.items():
-        assert f"#define GD_ARENA_{pool.upper()}_BYTES {size}" in text
+        assert f"#define TINY_ARENA_{pool.upper()}_BYTES {size}" in text
     for name, p in plan.placements.items():
         if p.pool in generated.arenas:
-            assert re.search(rf"#define GD_OFF_T\d+ {p.offset} /\* {p.pool}: {re.escape(name)} ", text), name
+            assert re.search(rf"#define TINY_OFF_T\d+ {p.offset} /\* {p.pool}: {re.escape(name)} ", text), name
 
 
 def test_no_allocation_vla_or_recursion():
@@ -99,7 +102,7 @@ def test_no_allocation_vla_or_recursion():
 
 def test_call_sites_commented(tiny_untiled):
     out, (qgraph, *_rest) = tiny_untiled
-    text = (out / "gd_model.c").read_text()
+    text = c_file(out).read_text()
     for op in qgraph.ops:
         assert re.search(rf"/\* op {re.escape(op.name)} \({op.kind}\): \d+ MACs", text), op.name
 

@@ -15,6 +15,7 @@ from gideon_deploy.codegen.build import build_stm32n6, size_report
 from gideon_deploy.codegen.verify import verify_build
 from gideon_deploy.errors import EXIT_MISMATCH, VerificationMismatchError
 
+from .conftest import c_file
 from .tiny import tiny_onnx
 
 
@@ -89,7 +90,7 @@ def test_mismatch_is_reported(tiny_untiled, tmp_path):
     src, _ = tiny_untiled
     build = tmp_path / "broken"
     shutil.copytree(src, build, ignore=shutil.ignore_patterns("verify"))
-    lut = build / "kernels" / "gd_move_s8.c"
+    lut = build / "c" / "gd_move_s8.c"
     text = lut.read_text()
     assert "p->table[c * 256 + (int32_t)input[i] + p->table_offset]" in text
     lut.write_text(text.replace("p->table[c * 256 + (int32_t)input[i] + p->table_offset]",
@@ -108,13 +109,16 @@ def test_cli_compile_and_verify(tmp_path):
     runner = CliRunner()
     res = runner.invoke(main, ["compile", str(model), "-o", str(tmp_path / "build"), "--samples", "2"])
     assert res.exit_code == 0, res.output
-    for name in ("gd_model.c", "gd_model.h", "gd_memory_map.h", "gd_weights.c", "model.qdq.onnx", "model.mpool",
-                 "firmware/stm32n6/stm32n6.ld", "firmware/qemu-mps3-an547/startup.c", "kernels/gd_conv_s8.c"):
+    for name in ("c/tiny.c", "c/tiny.h", "c/tiny_memory_map.h", "c/tiny_weights.c", "c/CMakeLists.txt", "c/tiny.mk",
+                 "model.qdq.onnx", "model.mpool", "firmware/stm32n6/stm32n6.ld", "firmware/qemu-mps3-an547/startup.c",
+                 "c/gd_conv_s8.c", "harness/gd_harness.c"):
         assert (tmp_path / "build" / name).is_file(), name
+    assert not [p.name for p in (tmp_path / "build" / "c").iterdir()
+                if p.suffix not in (".c", ".h", ".mk", ".ld") and p.name != "CMakeLists.txt"]
     res = runner.invoke(main, ["verify", str(tmp_path / "build"), "-n", "2"])
     assert res.exit_code == 0, res.output
     assert "bit-exact" in res.output
-    conv = tmp_path / "build" / "kernels" / "gd_conv_s8.c"
+    conv = tmp_path / "build" / "c" / "gd_conv_s8.c"
     text = conv.read_text()
     finish = "const int32_t y = gd_requantize(acc, p->output_multiplier[oc]"   # every conv output channel
     assert text.count(finish) == 1
@@ -137,9 +141,9 @@ def test_cmsis_nn_tiled_bit_exact_on_host_and_qemu(tiny_cmsis_tiled):
     """The cmsis-nn back end in a tiled plan: CMSIS-NN on band sub-tensors, scratch in the arena."""
     out, (_, _, plan, generated) = tiny_cmsis_tiled
     assert plan.segments and any(k.endswith("@scratch") for k in plan.placements)
-    text = (out / "gd_model.c").read_text()
+    text = c_file(out).read_text()
     assert "arm_depthwise_conv_s8_opt(" in text and "arm_convolve_s8(" in text and "memmove(" in text
-    assert "kernel scratch" in (out / "gd_memory_map.h").read_text()
+    assert "kernel scratch" in c_file(out, "_memory_map.h").read_text()
     assert generated.manifest["kernels"]["backend"] == "cmsis-nn"
     report = verify_build(out, on="both", count=2)
     assert report.keypoints["host"] > 0 and report.keypoints["qemu"] > 0 and not report.arena_problems

@@ -15,6 +15,7 @@ MEMORY
     hyperRAM (rwx) : ORIGIN = 0x90000000, LENGTH = 16777216
 }
 
+
 ENTRY(reset_handler)
 
 SECTIONS
@@ -23,7 +24,7 @@ SECTIONS
         KEEP(*(.gd_arena.npuRAM))
     } > npuRAM
     ASSERT(ADDR(.gd_arena.npuRAM) == 0x34100000, "arena npuRAM must start at the pool base")
-    ASSERT(SIZEOF(.gd_arena.npuRAM) >= 4224, "arena npuRAM is smaller than the plan")
+    ASSERT(SIZEOF(.gd_arena.npuRAM) >= 5760, "arena npuRAM is smaller than the plan")
     .text : {
         KEEP(*(.vectors))
         *(.text*)

@@ -1,20 +1,20 @@
-/* gd_model.c - "tiny" as a sequence of int8 kernel calls following the plan
+/* tiny.c - "tiny" as a sequence of int8 kernel calls following the plan
  * (order, placements). Generated file: do not edit.
  *
  * One static arena per memory pool, sized exactly as the plan says; tensors live at fixed
- * offsets (gd_memory_map.h), 4-D tensors stored NHWC. No allocation, no VLAs, no recursion.
+ * offsets (tiny_memory_map.h), 4-D tensors stored NHWC. No allocation, no VLAs, no recursion.
  * -DGD_DEBUG adds guard words around every arena, checked after every layer;
- * -DGD_LAYER_DUMP calls gd_layer_dump() after every layer whose output exists whole;
- * -DGD_PROFILE calls gd_profile_mark(-1) at the start of gd_model_run and gd_profile_mark(k)
+ * -DGD_LAYER_DUMP calls tiny_layer_dump() after every layer whose output exists whole;
+ * -DGD_PROFILE calls tiny_profile_mark(-1) at the start of tiny_run and tiny_profile_mark(k)
  * after step k (the application times the steps; benchmarks/m55_instructions.py does).
  */
 #include <stddef.h>
 #include <string.h>
 
-#include "gd_model.h"
-#include "gd_memory_map.h"
+#include "tiny.h"
+#include "tiny_memory_map.h"
 #include "gd_section.h"
-#include "gd_weights.h"
+#include "tiny_weights.h"
 
 #if defined(GD_DEBUG)
 #define GD_GUARD_BYTES 64
@@ -24,36 +24,37 @@
 #endif
 
 GD_SECTION(".gd_arena.npuRAM") GD_ALIGNED(16)
-static int8_t gd_arena_npuram[GD_ARENA_NPURAM_BYTES + 2 * GD_GUARD_BYTES];
-#define GD_ARENA_NPURAM (gd_arena_npuram + GD_GUARD_BYTES)
+static int8_t gd_arena_npuram[TINY_ARENA_NPURAM_BYTES + 2 * GD_GUARD_BYTES];
+#define GD_ARENA_BLOCK_NPURAM gd_arena_npuram
+#define GD_ARENA_NPURAM (GD_ARENA_BLOCK_NPURAM + GD_GUARD_BYTES)
 
 /* Tensors: arena + offset. */
-#define T0 (GD_ARENA_NPURAM + GD_OFF_T0)
-#define T1 (GD_ARENA_NPURAM + GD_OFF_T1)
-#define T2 (GD_ARENA_NPURAM + GD_OFF_T2)
-#define T3 (GD_ARENA_NPURAM + GD_OFF_T3)
-#define T4 (GD_ARENA_NPURAM + GD_OFF_T4)
-#define T5 (GD_ARENA_NPURAM + GD_OFF_T5)
-#define T6 (GD_ARENA_NPURAM + GD_OFF_T6)
-#define T7 (GD_ARENA_NPURAM + GD_OFF_T7)
-#define T8 (GD_ARENA_NPURAM + GD_OFF_T8)
-#define T9 (GD_ARENA_NPURAM + GD_OFF_T9)
+#define T0 (GD_ARENA_NPURAM + TINY_OFF_T0)
+#define T1 (GD_ARENA_NPURAM + TINY_OFF_T1)
+#define T2 (GD_ARENA_NPURAM + TINY_OFF_T2)
+#define T3 (GD_ARENA_NPURAM + TINY_OFF_T3)
+#define T4 (GD_ARENA_NPURAM + TINY_OFF_T4)
+#define T5 (GD_ARENA_NPURAM + TINY_OFF_T5)
+#define T6 (GD_ARENA_NPURAM + TINY_OFF_T6)
+#define T7 (GD_ARENA_NPURAM + TINY_OFF_T7)
+#define T8 (GD_ARENA_NPURAM + TINY_OFF_T8)
+#define T9 (GD_ARENA_NPURAM + TINY_OFF_T9)
 
 /* Arena-bound checks at compile time: every tensor ends inside its arena. */
-typedef char gd_fits_T0[(GD_OFF_T0 + 768 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T1[(GD_OFF_T1 + 3072 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T2[(GD_OFF_T2 + 768 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T3[(GD_OFF_T3 + 768 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T4[(GD_OFF_T4 + 384 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T5[(GD_OFF_T5 + 384 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T6[(GD_OFF_T6 + 768 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T7[(GD_OFF_T7 + 768 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T8[(GD_OFF_T8 + 384 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
-typedef char gd_fits_T9[(GD_OFF_T9 + 384 <= GD_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T0[(TINY_OFF_T0 + 768 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T1[(TINY_OFF_T1 + 3072 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T2[(TINY_OFF_T2 + 768 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T3[(TINY_OFF_T3 + 768 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T4[(TINY_OFF_T4 + 384 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T5[(TINY_OFF_T5 + 384 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T6[(TINY_OFF_T6 + 768 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T7[(TINY_OFF_T7 + 768 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T8[(TINY_OFF_T8 + 384 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
+typedef char gd_fits_T9[(TINY_OFF_T9 + 384 <= TINY_ARENA_NPURAM_BYTES) ? 1 : -1];
 
 
 /* Integer parameters per op (field names = gideon_deploy/intparams.py). */
-static const gd_conv_params_t op0_p = {
+static const gd_conv_params_t tiny_op0_p = {
     .in_c = 2,
     .in_h = 16,
     .in_w = 24,
@@ -64,12 +65,12 @@ static const gd_conv_params_t op0_p = {
     .kernel_w = 3,
     .input_offset = 128,
     .output_offset = -128,
-    .output_multiplier = op0_output_multiplier,
-    .output_shift = op0_output_shift,
+    .output_multiplier = tiny_op0_output_multiplier,
+    .output_shift = tiny_op0_output_shift,
     .activation_min = -128,
     .activation_max = 127,
-    .weights = op0_weights,
-    .bias = op0_bias,
+    .weights = tiny_op0_weights,
+    .bias = tiny_op0_bias,
     .stride_h = 1,
     .stride_w = 1,
     .dilation_h = 1,
@@ -83,7 +84,7 @@ static const gd_conv_params_t op0_p = {
     .output_pad_w = 0,
     .groups = 1,
 };
-static const gd_requant_params_t op1_requant = {
+static const gd_requant_params_t tiny_op1_requant = {
     .input_offset = 128,
     .left_shift = 22,
     .output_offset = -128,
@@ -93,7 +94,7 @@ static const gd_requant_params_t op1_requant = {
     .activation_max = 127,
     .identity = 1,
 };
-static const gd_pool_params_t op1_p = {
+static const gd_pool_params_t tiny_op1_p = {
     .channels = 8,
     .in_h = 16,
     .in_w = 24,
@@ -115,11 +116,11 @@ static const gd_pool_params_t op1_p = {
     .output_offset = -128,
     .activation_min = -128,
     .activation_max = 127,
-    .requant = &op1_requant,
+    .requant = &tiny_op1_requant,
     .count_multiplier = NULL,
     .count_shift = NULL,
 };
-static const gd_conv_params_t op3_p = {
+static const gd_conv_params_t tiny_op3_p = {
     .in_c = 8,
     .in_h = 16,
     .in_w = 24,
@@ -130,12 +131,12 @@ static const gd_conv_params_t op3_p = {
     .kernel_w = 1,
     .input_offset = 128,
     .output_offset = 113,
-    .output_multiplier = op3_output_multiplier,
-    .output_shift = op3_output_shift,
+    .output_multiplier = tiny_op3_output_multiplier,
+    .output_shift = tiny_op3_output_shift,
     .activation_min = -128,
     .activation_max = 127,
-    .weights = op3_weights,
-    .bias = op3_bias,
+    .weights = tiny_op3_weights,
+    .bias = tiny_op3_bias,
     .stride_h = 1,
     .stride_w = 1,
     .dilation_h = 1,
@@ -149,7 +150,7 @@ static const gd_conv_params_t op3_p = {
     .output_pad_w = 0,
     .groups = 1,
 };
-static const gd_conv_params_t op2_p = {
+static const gd_conv_params_t tiny_op2_p = {
     .in_c = 8,
     .in_h = 8,
     .in_w = 12,
@@ -160,12 +161,12 @@ static const gd_conv_params_t op2_p = {
     .kernel_w = 3,
     .input_offset = 128,
     .output_offset = -128,
-    .output_multiplier = op2_output_multiplier,
-    .output_shift = op2_output_shift,
+    .output_multiplier = tiny_op2_output_multiplier,
+    .output_shift = tiny_op2_output_shift,
     .activation_min = -128,
     .activation_max = 127,
-    .weights = op2_weights,
-    .bias = op2_bias,
+    .weights = tiny_op2_weights,
+    .bias = tiny_op2_bias,
     .stride_h = 1,
     .stride_w = 1,
     .dilation_h = 1,
@@ -179,14 +180,14 @@ static const gd_conv_params_t op2_p = {
     .output_pad_w = 0,
     .groups = 1,
 };
-static const gd_lut_params_t op4_p = {
+static const gd_lut_params_t tiny_op4_p = {
     .channels = 1,
     .inner = 384,
-    .table = op4_table,
+    .table = tiny_op4_table,
     .table_offset = 128,
     .channel_axis = -1,
 };
-static const gd_conv_params_t op5_p = {
+static const gd_conv_params_t tiny_op5_p = {
     .in_c = 8,
     .in_h = 8,
     .in_w = 12,
@@ -197,12 +198,12 @@ static const gd_conv_params_t op5_p = {
     .kernel_w = 3,
     .input_offset = 128,
     .output_offset = 25,
-    .output_multiplier = op5_output_multiplier,
-    .output_shift = op5_output_shift,
+    .output_multiplier = tiny_op5_output_multiplier,
+    .output_shift = tiny_op5_output_shift,
     .activation_min = -128,
     .activation_max = 127,
-    .weights = op5_weights,
-    .bias = op5_bias,
+    .weights = tiny_op5_weights,
+    .bias = tiny_op5_bias,
     .stride_h = 1,
     .stride_w = 1,
     .dilation_h = 1,
@@ -216,7 +217,7 @@ static const gd_conv_params_t op5_p = {
     .output_pad_w = 0,
     .groups = 8,
 };
-static const gd_add_params_t op6_p = {
+static const gd_add_params_t tiny_op6_p = {
     .out_shape = {1, 8, 12, 8},
     .input1_strides = {768, 96, 8, 1},
     .input2_strides = {768, 96, 8, 1},
@@ -236,7 +237,7 @@ static const gd_add_params_t op6_p = {
     .input1_const = NULL,
     .input2_const = NULL,
 };
-static const gd_conv_params_t op7_p = {
+static const gd_conv_params_t tiny_op7_p = {
     .in_c = 8,
     .in_h = 8,
     .in_w = 12,
@@ -247,12 +248,12 @@ static const gd_conv_params_t op7_p = {
     .kernel_w = 1,
     .input_offset = 64,
     .output_offset = -35,
-    .output_multiplier = op7_output_multiplier,
-    .output_shift = op7_output_shift,
+    .output_multiplier = tiny_op7_output_multiplier,
+    .output_shift = tiny_op7_output_shift,
     .activation_min = -128,
     .activation_max = 127,
-    .weights = op7_weights,
-    .bias = op7_bias,
+    .weights = tiny_op7_weights,
+    .bias = tiny_op7_bias,
     .stride_h = 1,
     .stride_w = 1,
     .dilation_h = 1,
@@ -266,7 +267,7 @@ static const gd_conv_params_t op7_p = {
     .output_pad_w = 0,
     .groups = 1,
 };
-static const gd_l2norm_params_t op8_p = {
+static const gd_l2norm_params_t tiny_op8_p = {
     .outer = 96,
     .axis_size = 4,
     .inner = 1,
@@ -281,15 +282,15 @@ static const gd_l2norm_params_t op8_p = {
     .activation_max = 127,
 };
 
-static const char *const gd_input_names[GD_NUM_INPUTS] = { "image" };
-static const char *const gd_output_names[GD_NUM_OUTPUTS] = { "score", "desc" };
+static const char *const gd_input_names[TINY_NUM_INPUTS] = { "image" };
+static const char *const gd_output_names[TINY_NUM_OUTPUTS] = { "score", "desc" };
 
 #if defined(GD_DEBUG)
-static int8_t *const gd_arenas[1] = { gd_arena_npuram };
-static const int32_t gd_arena_bytes[1] = { GD_ARENA_NPURAM_BYTES };
+static const int32_t gd_arena_bytes[1] = { TINY_ARENA_NPURAM_BYTES };
 
 static int gd_guards_intact(void)
 {
+    int8_t *const gd_arenas[1] = { GD_ARENA_BLOCK_NPURAM };
     int a, i;
     for (a = 0; a < 1; ++a) {
         for (i = 0; i < GD_GUARD_BYTES; ++i) {
@@ -306,20 +307,22 @@ static int gd_guards_intact(void)
 #endif
 
 #if defined(GD_PROFILE)
-#define GD_MARK(step) gd_profile_mark(step)
+#define GD_MARK(step) tiny_profile_mark(step)
 #else
 #define GD_MARK(step) ((void)0)
 #endif
 
 #if defined(GD_LAYER_DUMP)
-#define GD_DUMP(layer, name, data, count) gd_layer_dump((layer), (name), (data), (count))
+#define GD_DUMP(layer, name, data, count) tiny_layer_dump((layer), (name), (data), (count))
 #else
 #define GD_DUMP(layer, name, data, count) ((void)0)
 #endif
 
-int gd_model_init(void)
+int tiny_init(void)
 {
 #if defined(GD_DEBUG)
+    {
+    int8_t *const gd_arenas[1] = { GD_ARENA_BLOCK_NPURAM };
     int a, i;
     for (a = 0; a < 1; ++a) {
         for (i = 0; i < GD_GUARD_BYTES; ++i) {
@@ -327,11 +330,12 @@ int gd_model_init(void)
             gd_arenas[a][GD_GUARD_BYTES + gd_arena_bytes[a] + i] = GD_GUARD_VALUE;
         }
     }
+    }
 #endif
     return 0;
 }
 
-int8_t *gd_model_input(int index)
+int8_t *tiny_input(int index)
 {
     if (index == 0) {
         return T0;
@@ -339,7 +343,7 @@ int8_t *gd_model_input(int index)
     return NULL;
 }
 
-const int8_t *gd_model_output(int index)
+const int8_t *tiny_output(int index)
 {
     if (index == 0) {
         return T5;
@@ -350,61 +354,61 @@ const int8_t *gd_model_output(int index)
     return NULL;
 }
 
-const char *gd_model_input_name(int index)
+const char *tiny_input_name(int index)
 {
-    return (index >= 0 && index < GD_NUM_INPUTS) ? gd_input_names[index] : NULL;
+    return (index >= 0 && index < TINY_NUM_INPUTS) ? gd_input_names[index] : NULL;
 }
 
-const char *gd_model_output_name(int index)
+const char *tiny_output_name(int index)
 {
-    return (index >= 0 && index < GD_NUM_OUTPUTS) ? gd_output_names[index] : NULL;
+    return (index >= 0 && index < TINY_NUM_OUTPUTS) ? gd_output_names[index] : NULL;
 }
 
-int gd_model_run(void)
+int tiny_run(void)
 {
     GD_MARK(-1);
     /* op c1 (Conv): 55296 MACs */
-    gd_conv_s8(&op0_p, &(const gd_band_t){0, 16, 0}, T0, T1);
+    gd_conv_s8(&tiny_op0_p, &(const gd_band_t){0, 16, 0}, T0, T1);
     GD_DUMP(0, "r1", T1, 3072);
     GD_CHECK_GUARDS(0);
     GD_MARK(0);
     /* op pool1 (MaxPool): 3072 MACs */
-    gd_maxpool_s8(&op1_p, &(const gd_band_t){0, 8, 0}, T1, T2);
+    gd_maxpool_s8(&tiny_op1_p, &(const gd_band_t){0, 8, 0}, T1, T2);
     GD_DUMP(1, "p1", T2, 768);
     GD_CHECK_GUARDS(1);
     GD_MARK(1);
     /* op s1 (Conv): 3072 MACs */
-    gd_conv_s8(&op3_p, &(const gd_band_t){0, 16, 0}, T1, T4);
+    gd_conv_s8(&tiny_op3_p, &(const gd_band_t){0, 16, 0}, T1, T4);
     GD_DUMP(2, "s1o", T4, 384);
     GD_CHECK_GUARDS(2);
     GD_MARK(2);
     /* op c2 (Conv): 55296 MACs */
-    gd_conv_s8(&op2_p, &(const gd_band_t){0, 8, 0}, T2, T3);
+    gd_conv_s8(&tiny_op2_p, &(const gd_band_t){0, 8, 0}, T2, T3);
     GD_DUMP(3, "r2", T3, 768);
     GD_CHECK_GUARDS(3);
     GD_MARK(3);
     /* op sigmoid (Sigmoid): 384 MACs */
-    gd_lut_s8(&op4_p, T4, T5, 384);
+    gd_lut_s8(&tiny_op4_p, T4, T5, 384);
     GD_DUMP(4, "score", T5, 384);
     GD_CHECK_GUARDS(4);
     GD_MARK(4);
     /* op dw (Conv): 6912 MACs */
-    gd_conv_s8(&op5_p, &(const gd_band_t){0, 8, 0}, T3, T6);
+    gd_conv_s8(&tiny_op5_p, &(const gd_band_t){0, 8, 0}, T3, T6);
     GD_DUMP(5, "dwo", T6, 768);
     GD_CHECK_GUARDS(5);
     GD_MARK(5);
     /* op residual (Add): 768 MACs */
-    gd_add_s8(&op6_p, T6, T3, T7);
+    gd_add_s8(&tiny_op6_p, T6, T3, T7);
     GD_DUMP(6, "res", T7, 768);
     GD_CHECK_GUARDS(6);
     GD_MARK(6);
     /* op d1 (Conv): 3072 MACs */
-    gd_conv_s8(&op7_p, &(const gd_band_t){0, 8, 0}, T7, T8);
+    gd_conv_s8(&tiny_op7_p, &(const gd_band_t){0, 8, 0}, T7, T8);
     GD_DUMP(7, "d1o", T8, 384);
     GD_CHECK_GUARDS(7);
     GD_MARK(7);
     /* op div (L2Norm): 1152 MACs */
-    gd_l2norm_s8(&op8_p, T8, T9);
+    gd_l2norm_s8(&tiny_op8_p, T8, T9);
     GD_DUMP(8, "desc", T9, 384);
     GD_CHECK_GUARDS(8);
     GD_MARK(8);

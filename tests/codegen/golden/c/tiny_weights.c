@@ -1,21 +1,23 @@
-/* gd_weights.c - constant arrays of "tiny", each placed in the linker section of
- * its memory pool (.gd_weights.<pool>), aligned to the pool's alignment. Generated file. */
-#include "gd_weights.h"
+/* tiny_weights.c - constant arrays of "tiny", aligned to their pool's alignment,
+ * each placed in the linker section of its memory pool (.gd_weights.<pool>) with -DGD_USE_SECTIONS,
+ * else in .rodata.
+ * Generated file. */
+#include "tiny_weights.h"
 #include "gd_section.h"
 
-/* op0_output_multiplier: 8 x int32_t */
+/* tiny_op0_output_multiplier: 8 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op0_output_multiplier[8] = {
+const int32_t tiny_op0_output_multiplier[8] = {
     1218403791, 1432156754, 2054498393, 1154722231, 2098658376, 1650098572, 1179158783, 1239508391,
 };
-/* op0_output_shift: 8 x int32_t */
+/* tiny_op0_output_shift: 8 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op0_output_shift[8] = {
+const int32_t tiny_op0_output_shift[8] = {
     -8, -9, -9, -8, -9, -9, -8, -8,
 };
-/* op0_weights: 144 x int8_t */
+/* tiny_op0_weights: 144 x int8_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int8_t op0_weights[144] = {
+const int8_t tiny_op0_weights[144] = {
     7, -69, -7, -34, 35, 2, 6, -127, -29, -12, 20, -68, 71, -40, 52, -30, -38, -17, 38, -86, 97, -43, -12, 20,
     127, -94, -62, -19, 33, -15, 84, 50, 9, 20, -69, 33, -42, -20, -8, 94, 51, 127, 97, 117, -82, 85, 98, 23,
     87, -78, 51, 0, 17, 43, -74, -29, 23, 19, 25, -15, 40, 91, -68, 76, -38, 37, -25, -127, -67, 3, 100, 39,
@@ -23,44 +25,44 @@ const int8_t op0_weights[144] = {
     -59, -13, 20, -87, 83, 70, 13, -103, -47, -58, -108, 50, -127, 41, 22, 48, -33, 66, 6, 44, -4, 48, 11, 4,
     39, -81, -43, -8, 80, -43, -76, 56, 14, 75, -31, 62, -55, -127, -56, 66, 14, 18, 19, 23, 71, 20, -1, 21,
 };
-/* op0_bias: 8 x int32_t */
+/* tiny_op0_bias: 8 x int32_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int32_t op0_bias[8] = {
+const int32_t tiny_op0_bias[8] = {
     1484, -2837, -10477, -534, -4335, 7410, -1386, 381,
 };
-/* op3_output_multiplier: 1 x int32_t */
+/* tiny_op3_output_multiplier: 1 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op3_output_multiplier[1] = {
+const int32_t tiny_op3_output_multiplier[1] = {
     1356072543,
 };
-/* op3_output_shift: 1 x int32_t */
+/* tiny_op3_output_shift: 1 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op3_output_shift[1] = {
+const int32_t tiny_op3_output_shift[1] = {
     -7,
 };
-/* op3_weights: 8 x int8_t */
+/* tiny_op3_weights: 8 x int8_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int8_t op3_weights[8] = {
+const int8_t tiny_op3_weights[8] = {
     -97, -38, -79, -70, -114, 81, 34, -127,
 };
-/* op3_bias: 1 x int32_t */
+/* tiny_op3_bias: 1 x int32_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int32_t op3_bias[1] = {
+const int32_t tiny_op3_bias[1] = {
     -1357,
 };
-/* op2_output_multiplier: 8 x int32_t */
+/* tiny_op2_output_multiplier: 8 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op2_output_multiplier[8] = {
+const int32_t tiny_op2_output_multiplier[8] = {
     1311090256, 1328323258, 1613089961, 1268819015, 1667459978, 1647748500, 2071235253, 1076030306,
 };
-/* op2_output_shift: 8 x int32_t */
+/* tiny_op2_output_shift: 8 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op2_output_shift[8] = {
+const int32_t tiny_op2_output_shift[8] = {
     -7, -7, -7, -7, -7, -8, -8, -7,
 };
-/* op2_weights: 576 x int8_t */
+/* tiny_op2_weights: 576 x int8_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int8_t op2_weights[576] = {
+const int8_t tiny_op2_weights[576] = {
     -35, -12, 44, -10, 15, -24, 7, 23, -21, -22, 2, -8, -20, -20, -54, 0, 0, -10, 38, -43, -81, 24, -20, -23,
     -62, 75, 15, 25, -54, -27, 57, -36, 12, -2, 25, -8, 45, -25, 6, 127, -4, 4, -6, -18, -2, -66, 96, -3,
     -49, -62, -61, 22, -12, 30, -33, -84, -99, 68, 43, -20, 68, 33, 24, -27, 21, 38, -80, 58, -53, -20, -8, 28,
@@ -86,14 +88,14 @@ const int8_t op2_weights[576] = {
     30, -51, 5, 69, -18, 7, -48, 24, -30, 17, -2, 17, -15, 24, -18, -13, 39, -8, 18, 24, 52, 8, -103, 60,
     121, 7, -58, 28, -8, -32, 27, -18, -85, 17, -50, -40, -66, -6, 42, -74, -38, -62, 66, -94, 64, 15, 28, 43,
 };
-/* op2_bias: 8 x int32_t */
+/* tiny_op2_bias: 8 x int32_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int32_t op2_bias[8] = {
+const int32_t tiny_op2_bias[8] = {
     2631, -1347, -117, -1007, -425, 104, -2235, -481,
 };
-/* op4_table: 256 x int8_t */
+/* tiny_op4_table: 256 x int8_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int8_t op4_table[256] = {
+const int8_t tiny_op4_table[256] = {
     -78, -77, -77, -77, -76, -76, -75, -75, -75, -74, -74, -73, -73, -72, -72, -72, -71, -71, -70, -70, -69, -69, -68, -68,
     -67, -67, -66, -66, -66, -65, -65, -64, -64, -63, -63, -62, -62, -61, -61, -60, -59, -59, -58, -58, -57, -57, -56, -56,
     -55, -55, -54, -54, -53, -52, -52, -51, -51, -50, -50, -49, -48, -48, -47, -47, -46, -45, -45, -44, -43, -43, -42, -42,
@@ -106,46 +108,46 @@ const int8_t op4_table[256] = {
     85, 86, 87, 88, 90, 91, 92, 93, 94, 95, 96, 97, 98, 99, 100, 101, 102, 103, 104, 106, 107, 108, 109, 110,
     111, 112, 113, 114, 115, 116, 117, 118, 119, 121, 122, 123, 124, 125, 126, 127,
 };
-/* op5_output_multiplier: 8 x int32_t */
+/* tiny_op5_output_multiplier: 8 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op5_output_multiplier[8] = {
+const int32_t tiny_op5_output_multiplier[8] = {
     1983421049, 1302479329, 1156770605, 1351026462, 1893948102, 1410927479, 1608995181, 1872624306,
 };
-/* op5_output_shift: 8 x int32_t */
+/* tiny_op5_output_shift: 8 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op5_output_shift[8] = {
+const int32_t tiny_op5_output_shift[8] = {
     -8, -7, -7, -7, -8, -8, -9, -8,
 };
-/* op5_weights: 72 x int8_t */
+/* tiny_op5_weights: 72 x int8_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int8_t op5_weights[72] = {
+const int8_t tiny_op5_weights[72] = {
     -47, -48, -101, 53, -28, 33, 37, 96, -127, 93, 68, 31, 127, 11, 44, -39, 60, 9, -27, 127, -18, 1, -12, -45,
     32, 44, 21, -121, 52, -18, -62, 31, 29, -54, 127, -62, -127, -85, 104, -13, -27, -5, -44, -51, -47, 70, 100, -104,
     24, 78, -106, -49, -102, -127, 18, -127, 109, -5, 71, -50, -110, -16, -1, -52, 32, 55, 12, 127, -47, 39, -30, 17,
 };
-/* op5_bias: 8 x int32_t */
+/* tiny_op5_bias: 8 x int32_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int32_t op5_bias[8] = {
+const int32_t tiny_op5_bias[8] = {
     -1313, 1343, 239, 1384, -2097, -1097, -3480, -891,
 };
-/* op7_output_multiplier: 4 x int32_t */
+/* tiny_op7_output_multiplier: 4 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op7_output_multiplier[4] = {
+const int32_t tiny_op7_output_multiplier[4] = {
     1403265235, 1541403036, 1732072458, 1871593885,
 };
-/* op7_output_shift: 4 x int32_t */
+/* tiny_op7_output_shift: 4 x int32_t */
 GD_SECTION(".gd_weights.octoFlash") GD_ALIGNED(64)
-const int32_t op7_output_shift[4] = {
+const int32_t tiny_op7_output_shift[4] = {
     -8, -8, -7, -8,
 };
-/* op7_weights: 32 x int8_t */
+/* tiny_op7_weights: 32 x int8_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int8_t op7_weights[32] = {
+const int8_t tiny_op7_weights[32] = {
     -97, -17, -2, -6, -78, 26, 123, -127, 0, -9, 60, -8, -2, -127, 3, -118, 29, -6, 2, -51, 46, 39, 49, 127,
     -6, 127, -13, 42, 39, 28, 69, -32,
 };
-/* op7_bias: 4 x int32_t */
+/* tiny_op7_bias: 4 x int32_t */
 GD_SECTION(".gd_weights.npuRAM") GD_ALIGNED(8)
-const int32_t op7_bias[4] = {
+const int32_t tiny_op7_bias[4] = {
     76, 908, 1319, -1176,
 };

@@ -1,0 +1,61 @@
+/* gd_model.h - the verification harness's and firmware stubs' names for the API of model
+ * "tiny" (tiny.h). Generated file; not part of the drop-in C (BUILD/c). */
+#ifndef GD_MODEL_H
+#define GD_MODEL_H
+
+#include "gd_prefix.h"
+#include "tiny.h"
+
+#define GD_ARENA_NPURAM_SIZE TINY_ARENA_NPURAM_SIZE
+#define GD_ERROR_KERNEL TINY_ERROR_KERNEL
+#define GD_ERROR_SCRATCH TINY_ERROR_SCRATCH
+#define GD_INPUT0_LAYOUT TINY_INPUT0_LAYOUT
+#define GD_INPUT0_SCALE TINY_INPUT0_SCALE
+#define GD_INPUT0_SHAPE TINY_INPUT0_SHAPE
+#define GD_INPUT0_SIZE TINY_INPUT0_SIZE
+#define GD_INPUT0_ZERO_POINT TINY_INPUT0_ZERO_POINT
+#define GD_INPUT_SIZES TINY_INPUT_SIZES
+#define GD_KERNELS TINY_KERNELS
+#define GD_KP_ADAPTIVE TINY_KP_ADAPTIVE
+#define GD_KP_ADAPTIVE_K TINY_KP_ADAPTIVE_K
+#define GD_KP_BORDER TINY_KP_BORDER
+#define GD_KP_DESC_CELL TINY_KP_DESC_CELL
+#define GD_KP_DESC_D TINY_KP_DESC_D
+#define GD_KP_DESC_HC TINY_KP_DESC_HC
+#define GD_KP_DESC_OUTPUT TINY_KP_DESC_OUTPUT
+#define GD_KP_DESC_WC TINY_KP_DESC_WC
+#define GD_KP_DESC_ZERO_POINT TINY_KP_DESC_ZERO_POINT
+#define GD_KP_ENABLED TINY_KP_ENABLED
+#define GD_KP_HEAT_OUTPUT TINY_KP_HEAT_OUTPUT
+#define GD_KP_HEIGHT TINY_KP_HEIGHT
+#define GD_KP_OFFSET TINY_KP_OFFSET
+#define GD_KP_RADIUS TINY_KP_RADIUS
+#define GD_KP_THRESHOLD_LEVEL TINY_KP_THRESHOLD_LEVEL
+#define GD_KP_TOP_K TINY_KP_TOP_K
+#define GD_KP_WIDTH TINY_KP_WIDTH
+#define GD_MODEL_NAME TINY_MODEL_NAME
+#define GD_NUM_INPUTS TINY_NUM_INPUTS
+#define GD_NUM_LAYERS TINY_NUM_LAYERS
+#define GD_NUM_OUTPUTS TINY_NUM_OUTPUTS
+#define GD_OUTPUT0_LAYOUT TINY_OUTPUT0_LAYOUT
+#define GD_OUTPUT0_SCALE TINY_OUTPUT0_SCALE
+#define GD_OUTPUT0_SHAPE TINY_OUTPUT0_SHAPE
+#define GD_OUTPUT0_SIZE TINY_OUTPUT0_SIZE
+#define GD_OUTPUT0_ZERO_POINT TINY_OUTPUT0_ZERO_POINT
+#define GD_OUTPUT1_LAYOUT TINY_OUTPUT1_LAYOUT
+#define GD_OUTPUT1_SCALE TINY_OUTPUT1_SCALE
+#define GD_OUTPUT1_SHAPE TINY_OUTPUT1_SHAPE
+#define GD_OUTPUT1_SIZE TINY_OUTPUT1_SIZE
+#define GD_OUTPUT1_ZERO_POINT TINY_OUTPUT1_ZERO_POINT
+#define GD_OUTPUT_SIZES TINY_OUTPUT_SIZES
+#define gd_model_run tiny_run
+#define gd_model_input tiny_input
+#define gd_model_output tiny_output
+#define gd_model_input_name tiny_input_name
+#define gd_model_output_name tiny_output_name
+#define gd_profile_mark tiny_profile_mark
+#define gd_layer_dump tiny_layer_dump
+
+#define gd_model_init tiny_init
+
+#endif /* GD_MODEL_H */
