@@ -69,12 +69,11 @@ def run_counted(elf: Path, work: Path) -> bytes:
 def model_firmware(build: Path, work: Path, opt: str) -> Path:
     fw = B.qemu_dir(build)
     includes, objects = B.library_objects(build, work / "model.elf", arm=True, flags=library_flags(opt))
-    sources = [fw / "startup.c", fw / "semihost.c", BENCH / "bench_main.c", build / "gd_model.c",
-               build / "gd_weights.c", *sorted((build / "kernels").glob("*.c"))]
+    sources = [fw / "startup.c", fw / "semihost.c", BENCH / "bench_main.c", *B.c_sources(build)]
     elf = work / "model.elf"
-    run_tool([find_tool("arm-none-eabi-gcc"), *arm_flags(opt), "-DGD_PROFILE", "-DGD_USE_SECTIONS", f"-I{build}",
-              f"-I{build / 'kernels'}", f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", "-T",
-              str(fw / "mps3_an547.ld"), "-Wl,--gc-sections", *map(str, sources), *objects, "-o", str(elf),
+    run_tool([find_tool("arm-none-eabi-gcc"), *arm_flags(opt), "-DGD_PROFILE", "-DGD_USE_SECTIONS",
+              *B.include_flags(build), f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", f"-L{build / 'c'}", "-T",
+              str(fw / "mps3_an547.ld"), *B.qemu_extra_scripts(fw), "-Wl,--gc-sections", *map(str, sources), *objects, "-o", str(elf),
               "-lm", "-lc", "-lgcc"], what="benchmark firmware")
     return elf
 
@@ -90,7 +89,8 @@ def parse_marks(data: bytes) -> tuple[float, float, list[float]]:
 
 def sites_of(build: Path) -> list[dict]:
     sites = []
-    for m in SITE.finditer((build / "gd_model.c").read_text()):
+    name = json.loads((build / "gd_build.json").read_text())["c"]["name"]
+    for m in SITE.finditer((build / "c" / f"{name}.c").read_text()):
         if m.group(1):
             sites.append({"name": m.group(1), "kind": m.group(2), "macs": int(m.group(3))})
         else:

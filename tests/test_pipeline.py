@@ -52,9 +52,11 @@ def test_two_runs_give_byte_identical_builds(small_gideon, tmp_path):
     assert _same_tree(first, second) == []
     names = {p.name for p in first.iterdir()}
     for expected in ("model.folded.onnx", "model.qdq.onnx", "plan.json", "estimate.json", "quant_report.json",
-                     "summary.json", "memory.svg", "gd_model.c", "gd_model.h", "gd_weights.c", "gd_memory_map.h",
-                     "model.mpool", "kernels", "firmware"):
+                     "summary.json", "memory.svg", "c", "harness", "model.mpool", "firmware", "size_report.json"):
         assert expected in names
+    c_files = {p.name for p in (first / "c").iterdir()}
+    assert {"CMakeLists.txt", "gd_conv_s8.c", "gd_prefix.h"} <= c_files and len([n for n in c_files if n.endswith(".mk")]) == 1
+    assert not [n for n in c_files if n.endswith((".json", ".onnx", ".npz", ".pkl"))]
     assert "built-in real photos" in done.stderr
 
 

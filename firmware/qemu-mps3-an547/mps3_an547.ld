@@ -4,7 +4,7 @@
  * sizes the plan gives; only their base addresses differ from the STM32N6.
  * FLASH is the board's QSPI window at 0x28000000, a ROM in QEMU (writes are ignored): the load
  * address of weights built with --weights-in-sram, which NAME_init() copies to their run address
- * in DDR. gd_sections.ld INCLUDEs the NAME_sections.ld of such builds (empty otherwise). */
+ * in DDR: such a BUILD links a second script, gd_sections.ld (SECTIONS { INCLUDE NAME_sections.ld }). */
 MEMORY
 {
     ITCM  (rx)  : ORIGIN = 0x00000000, LENGTH = 512K
@@ -41,7 +41,6 @@ SECTIONS
         __data_end__ = .;
     } > DDR
     __data_load__ = LOADADDR(.data);
-    INCLUDE gd_sections.ld
     .bss (NOLOAD) : {
         . = ALIGN(16);
         __bss_start__ = .;

@@ -127,14 +127,20 @@ def qemu_dir(build: Path) -> Path:
     return build / "firmware" / "qemu-mps3-an547"
 
 
+def qemu_extra_scripts(fw: Path) -> list[str]:
+    """-T gd_sections.ld when the build has its weights in SRAM (firmware.write_firmware wrote it)."""
+    extra = fw / "gd_sections.ld"
+    return ["-T", str(extra)] if extra.is_file() else []
+
+
 def build_qemu(build: Path, out: Path, layers: bool = False) -> Path:
     """The Cortex-M55 ELF for QEMU's mps3-an547 (semihosting I/O, guard words on)."""
     fw = qemu_dir(build)
     defines = ["-DGD_DEBUG", "-DGD_SEMIHOSTING", "-DGD_USE_SECTIONS"] + (["-DGD_LAYER_DUMP"] if layers else [])
     includes, objects = library_objects(build, out, arm=True)
     cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, *defines, *include_flags(build),
-           f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", f"-L{fw}", f"-L{build / C_DIR}",
-           "-T", str(fw / "mps3_an547.ld"),
+           f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", f"-L{build / C_DIR}",
+           "-T", str(fw / "mps3_an547.ld"), *qemu_extra_scripts(fw),
            f"-Wl,-Map={out.with_suffix('.map')}", "-Wl,--gc-sections",
            str(fw / "startup.c"), str(fw / "semihost.c"), *map(str, model_sources(build)), *objects,
            "-o", str(out), "-lm", "-lc", "-lgcc"]

@@ -122,7 +122,7 @@ def copy_kernels(src: Path, dst: Path, d: DropIn, generated: str) -> list[str]:
     return [f"{C_DIR}/{f}" for f in files + [PREFIX_HEADER]]
 
 
-def harness_alias(d: DropIn, api_header: str) -> str:
+def harness_alias(d: DropIn, api_header: str, pool: str = "") -> str:
     """BUILD/harness/gd_model.h: the old gd_model_* / GD_* names of the verification harness and the
     firmware stubs mapped onto the model's prefixed API (our own programs keep one spelling)."""
     macros = sorted(set(re.findall(rf"^#define {d.upper}_(\w+)", api_header, re.M)) - {"H"})  # not the guard
@@ -135,7 +135,8 @@ def harness_alias(d: DropIn, api_header: str) -> str:
         lines.append(f"#define gd_model_{old} {d.name}_{new}")
     lines += [f"#define gd_profile_mark {d.name}_profile_mark", f"#define gd_layer_dump {d.name}_layer_dump", ""]
     if d.arena == "external":
-        lines += ["/* --arena external: the harness supplies the arena. */",
+        lines += ["/* --arena external: the harness supplies the arena (in the first pool's arena section). */",
+                  "#if defined(GD_USE_SECTIONS)", f'__attribute__((section(".gd_arena.{pool}")))', "#endif",
                   f"static int8_t gd_harness_arena[{d.upper}_ARENA_BYTES] __attribute__((aligned({d.upper}_ARENA_ALIGN)));",
                   "static int gd_model_init(void)", "{",
                   f"    int rc = {d.name}_init_arena(gd_harness_arena, sizeof gd_harness_arena);",

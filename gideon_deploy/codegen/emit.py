@@ -90,7 +90,7 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
         files.append(f"{C_DIR}/{name}")
     files += copy_kernels(templates_dir() / "kernels", cdir, d, rendered[f"{d.name}.c"])
     files += copy_tree(templates_dir() / "harness", out / "harness", "harness")
-    (out / "harness" / "gd_model.h").write_text(harness_alias(d, rendered[f"{d.name}.h"]))
+    (out / "harness" / "gd_model.h").write_text(harness_alias(d, rendered[f"{d.name}.h"], next(iter(arenas), "")))
     files.append("harness/gd_model.h")
     files += copy_tree(firmware_dir() / "qemu-mps3-an547", out / "firmware" / "qemu-mps3-an547",
                        "firmware/qemu-mps3-an547", skip=("hello.c",))
@@ -99,6 +99,8 @@ def generate(qgraph: Graph, params: Mapping[str, Any], plan: Any, target: Any, o
     files += write_build_files(cdir, d, ctx["model_name"], __version__, c_sources, kernels)
     manifest["c"] = {"dir": C_DIR, "name": d.name, "arena": d.arena, "weights_in_sram": d.weights_in_sram,
                      "share_io": share_io, "sources": c_sources}
+    if d.arena == "external":
+        manifest["c"]["arena_bytes"] = ctx["external_bytes"]
     manifest["keypoints"] = ctx["kp"]
     manifest["weight_pools"] = sorted(set(pools_of.values()))
     manifest["kernels"] = kernels

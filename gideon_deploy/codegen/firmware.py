@@ -19,10 +19,15 @@ APP_POOL = "cpuRAM1"  # ST leaves AXISRAM1 to the application: code, data and st
 
 def linker_regions(plan: Any, target: Any, generated: Any) -> list[dict]:
     weight_pools = {p.pool for p in plan.weights.values()} | set(generated.manifest.get("weight_pools", []))
+    c = generated.manifest.get("c", {})
+    arenas = dict(generated.arenas)
+    if c.get("arena") == "external":   # the stub's one buffer (harness/gd_model.h) sits in the first pool
+        first = next(iter(arenas), None)
+        arenas = {first: c["arena_bytes"]} if first else {}
     regions = []
     for name, pool in sorted(target.pools.items(), key=lambda kv: kv[1].base):
         regions.append({"name": name, "base": f"0x{pool.base:08X}", "size": str(pool.size),
-                        "attr": "rx" if pool.read_only else "rwx", "arena": generated.arenas.get(name, 0),
+                        "attr": "rx" if pool.read_only else "rwx", "arena": arenas.get(name, 0),
                         "weights": name in weight_pools})
     return regions
 
@@ -54,8 +59,8 @@ def write_firmware(out: Path, qgraph: Graph, plan: Any, target: Any, generated: 
     (dst / "stm32n6.ld").write_text(text)
     files.append("firmware/stm32n6/stm32n6.ld")
     c = generated.manifest.get("c", {})
-    if c.get("weights_in_sram"):   # the QEMU runner's mps3_an547.ld INCLUDEs gd_sections.ld
+    if c.get("weights_in_sram"):   # the QEMU runner links this second script after mps3_an547.ld
         (out / "firmware" / "qemu-mps3-an547" / "gd_sections.ld").write_text(
-            f"/* gd_sections.ld - INCLUDEd by mps3_an547.ld: model {c['name']} has its weights in SRAM. */\n"
-            f"INCLUDE {c['name']}_sections.ld\n")
+            f"/* gd_sections.ld - linked after mps3_an547.ld (-T): model {c['name']} has its weights in SRAM. */\n"
+            f"SECTIONS\n{{\n    INCLUDE {c['name']}_sections.ld\n}}\n")
     return files

@@ -27,6 +27,7 @@ from ..interp.int8 import quantize_array, run_int8
 from ..ir import Graph
 from ..layout import from_storage, to_storage
 from . import build as B
+from .dropin import external_layout
 from .manifest import Manifest, read_manifest
 from .postprocess import compare_keypoints
 from .spec import load_spec
@@ -148,9 +149,26 @@ def compare_layers(manifest: Manifest, work: Path, ref_all: dict[str, np.ndarray
     return Check(platform, "layers", checked)
 
 
-def compare_arenas(elf: Path, manifest: Manifest, guard_bytes: int, platform: str) -> Check:
+def compare_arenas(elf: Path, manifest: Manifest, guard_bytes: int, platform: str, build: Path | None = None) -> Check:
+    """The arena symbols of an ELF against the plan: one static array per pool, or (--arena external)
+    the harness's one buffer of NAME_ARENA_BYTES, every pool's arena (and guards) laid out in it."""
+    if build is not None and external_arena(build):
+        want = external_layout(manifest.arenas, guard_bytes)[1]
+        got = B.symbol_sizes(elf, "gd_harness_arena").get("gd_harness_arena")
+        problem = None if got == want else f"the external arena buffer is {got} B, the plan needs {want} B"
+        return Check(platform, "arenas", 1, problem)
     problems = B.check_arenas(elf, manifest.arenas, guard_bytes)
     return Check(platform, "arenas", len(manifest.arenas), "; ".join(problems) or None)
+
+
+def external_arena(build: Path) -> bool:
+    import json
+
+    try:
+        c = json.loads((build / "gd_build.json").read_text()).get("c", {})
+    except (OSError, ValueError, AttributeError):
+        return False
+    return isinstance(c, dict) and c.get("arena") == "external"
 
 
 @contextmanager
@@ -238,7 +256,7 @@ def verify_build(build: str | Path, on: str = "host", inputs: str | Path | None 
             with c_of_the_build(report, "stm32n6", "arenas"):
                 n6 = B.build_stm32n6(build, scratch / "stm32n6_model.elf")
                 report.sizes = B.size_report(n6)
-            arenas = compare_arenas(n6, manifest, 0, "stm32n6")
+            arenas = compare_arenas(n6, manifest, 0, "stm32n6", build)
             report.arena_problems += [arenas.difference] if arenas.difference else []
             report.record(arenas)
     finally:
@@ -276,7 +294,7 @@ def run_platform(report: Report, build: Path, scratch: Path, platform: str, qgra
     report.keypoints[platform] = points
     report.record(Check(platform, "keypoints", points, problem))
     if platform == "qemu":
-        arenas = compare_arenas(exe, manifest, GUARD_BYTES, platform)
+        arenas = compare_arenas(exe, manifest, GUARD_BYTES, platform, build)
         report.arena_problems += [arenas.difference] if arenas.difference else []
         report.record(arenas)
 

@@ -98,12 +98,13 @@ def link_qemu(models, work: Path) -> tuple[Path, dict[str, list[str]]]:
             own[m["name"]].append(str(obj))
         objects += own[m["name"]] + [o for o in lib_objects if Path(o).name not in {Path(x).name for x in objects}]
     (work / "main.c").write_text(check_main(models))
-    (work / "gd_sections.ld").write_text("".join(f"INCLUDE {m['name']}_sections.ld\n" for m in models if m.get("sram")))
+    sram = "".join(f"    INCLUDE {m['name']}_sections.ld\n" for m in models if m.get("sram"))
+    (work / "gd_sections.ld").write_text(f"SECTIONS\n{{\n{sram}}}\n" if sram else "")
     incs = [f"-I{m['build'] / 'c'}" for m in models]
     libs = [f"-L{m['build'] / 'c'}" for m in models]
     elf = work / "two.elf"
     run_tool([arm, *ARM_FLAGS, *incs, f"-I{fw}", "-nostdlib", "-nostartfiles", f"-L{work}", *libs,
-              "-T", str(fw / "mps3_an547.ld"), "-Wl,--gc-sections", str(fw / "startup.c"), str(fw / "semihost.c"),
+              "-T", str(fw / "mps3_an547.ld"), *(["-T", str(work / "gd_sections.ld")] if sram else []), "-Wl,--gc-sections", str(fw / "startup.c"), str(fw / "semihost.c"),
               str(work / "main.c"), *objects, "-o", str(elf), "-lc", "-lgcc"], what="two-model link")
     return elf, own
 
@@ -255,3 +256,36 @@ def test_bad_arena_mode_is_refused():
 
     with pytest.raises(BadInputError, match="--arena"):
         check_arena("heap")
+
+
+@pytest.mark.cc
+@pytest.mark.arm
+@pytest.mark.qemu
+def test_cli_weights_in_sram_external_arena_verifies_on_both(tmp_path):
+    """compile --name --arena external --weights-in-sram --share-io, then verify on host and QEMU
+    (the harness supplies the arena; on QEMU the weights come from the flash load address)."""
+    model = tmp_path / "tiny-net.onnx"
+    onnx.save(tiny_onnx(h=16, w=24), str(model))
+    runner = CliRunner()
+    res = runner.invoke(main, ["compile", str(model), "-o", str(tmp_path / "build"), "--samples", "2", "--name", "cam",
+                               "--arena", "external", "--weights-in-sram", "--share-io"])
+    assert res.exit_code == 0, res.output
+    c = tmp_path / "build" / "c"
+    assert (c / "cam_sections.ld").is_file() and "cam_init_arena" in (c / "cam.h").read_text()
+    res = runner.invoke(main, ["verify", str(tmp_path / "build"), "--on", "both", "-n", "1"])
+    assert res.exit_code == 0, res.output
+    assert "bit-exact" in res.output
+
+
+def test_inputs_and_outputs_keep_their_bytes_unless_share_io(tmp_path):
+    """Without --share-io no other buffer overlaps an input or output in any step (and the arena grows)."""
+    _q, _p, plan, _g = tiny_build(tmp_path / "pinned", "off", name="pinned")
+    _q2, _p2, shared, _g2 = tiny_build(tmp_path / "shared", "off", name="shared", share_io=True)
+    io = set(_q.inputs) | set(_q.outputs)
+    for name in io:
+        a = plan.placements[name]
+        for other, b in plan.placements.items():
+            if other in io or b.pool != a.pool or b.alias_of == name or a.alias_of == other:
+                continue
+            assert b.offset >= a.offset + a.size or a.offset >= b.offset + b.size, (name, other)
+    assert plan.activations_peak_bytes > shared.activations_peak_bytes

@@ -233,9 +233,9 @@ def test_verify_json_into_a_missing_folder_fails_before_verifying(build, tmp_pat
 
 
 def _flip_first_weight(folder: Path) -> tuple[int, int]:
-    path = folder / "gd_weights.c"
+    path = next((folder / "c").glob("*_weights.c"))
     text = path.read_text()
-    m = re.search(r"const int8_t op0_weights\[\d+\] = \{\s*(-?\d+)", text)
+    m = re.search(r"const int8_t \w+_op0_weights\[\d+\] = \{\s*(-?\d+)", text)
     old = int(m.group(1))
     new = int(np.int8(np.uint8(np.int8(old).view(np.uint8) ^ 0x40).view(np.int8)))
     path.write_text(text[:m.start(1)] + str(new) + text[m.end(1):])

@@ -61,7 +61,7 @@ def test_a_previous_build_and_an_empty_folder_are_replaced(model, tmp_path):
     code, out, result = compile_to(model, build)                       # holds the marker: a build
     assert_clean(code, out, result, EXIT_OK)
     assert (build / BUILD_MARKER).is_file() and not (build / "stale.txt").exists()
-    assert (build / "gd_model.c").is_file() and (build / "gd_spec.json").is_file()
+    assert list((build / "c").glob("*_weights.c")) and (build / "gd_spec.json").is_file()
 
 
 @pytest.mark.parametrize("force", [False, True])
