@@ -105,7 +105,7 @@ def build_host(build: Path, out: Path, layers: bool = False) -> Path:
     """The sanitized debug host runner (guard words on, optionally dumping every layer).
 
     Each source is compiled separately: the kernels at the sanitizer flags' -O2, the call
-    sequence (gd_model.c, thousands of lines for a finely tiled model) at -O1 -g0, where ASan
+    sequence (BUILD/c/NAME.c, thousands of lines for a finely tiled model) at -O1 -g0, where ASan
     instrumentation is cheap to compile; then one link.
     """
     defines = ["-DGD_DEBUG"] + (["-DGD_LAYER_DUMP"] if layers else [])
@@ -154,7 +154,7 @@ def build_stm32n6(build: Path, out: Path, extra: Sequence[str] = ()) -> Path:
     ``extra``: more compiler flags (the size report's -fstack-usage)."""
     fw = build / "firmware" / "stm32n6"
     sources = [fw / "startup_stm32n6.c", fw / "board.c", fw / "main.c", *c_sources(build)]
-    includes, objects = library_objects(build, out, arm=True)
+    includes, objects = library_objects(build, out, arm=True, flags=[*LIBRARY_ARM_FLAGS, *extra] if extra else None)
     cmd = [find_tool("arm-none-eabi-gcc"), *ARM_FLAGS, *extra, "-DGD_USE_SECTIONS", *include_flags(build),
            *includes, "-nostdlib", "-nostartfiles", f"-L{build / C_DIR}", "-T", str(fw / "stm32n6.ld"),
            "-Wl,--gc-sections",

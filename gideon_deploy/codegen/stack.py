@@ -57,23 +57,25 @@ def deepest(fn: str, nodes: dict[str, dict], calls: dict[str, set[str]], memo: d
 
 
 def stack_report(ci_files: Iterable[Path], own_files: set[str]) -> dict:
-    """The size report's "stack": frames of the functions defined in ``own_files`` (file names),
-    the deepest call path from any of them, and what exceeds the limits."""
+    """The size report's "stack": frames of the functions defined in ``own_files`` (file names) and
+    of every function they reach (CMSIS-NN's too, when its .ci files are given), the deepest call
+    path from any of them, and what exceeds the limits."""
     nodes, calls = read_call_graph(ci_files)
-    own = {f: n for f, n in nodes.items() if n["file"] in own_files}
+    mine = {f: n for f, n in nodes.items() if n["file"] in own_files}
     memo: dict = {}
-    paths = {f: deepest(f, nodes, calls, memo, set()) for f in sorted(own)}
+    paths = {f: deepest(f, nodes, calls, memo, set()) for f in sorted(mine)}
     top = max(paths.items(), key=lambda kv: (kv[1][0], kv[0]), default=(None, (0, [])))
-    reached, todo = set(own), list(own)
+    reached, todo = set(mine), list(mine)
     while todo:
         for callee in calls.get(todo.pop(), ()):
             if callee not in reached:
                 reached.add(callee)
                 todo.append(callee)
+    own = {f: nodes[f] for f in reached if f in nodes and nodes[f]["kind"] != "unknown"}
     return {
         "limits": {"function_bytes": FUNCTION_LIMIT, "path_bytes": PATH_LIMIT},
-        "functions": {f: {"bytes": n["bytes"], "kind": n["kind"], "file": n["file"]}
-                      for f, n in sorted(own.items(), key=lambda kv: (-kv[1]["bytes"], kv[0]))},
+        "functions": [{"function": f, "bytes": n["bytes"], "kind": n["kind"], "file": n["file"]}
+                      for f, n in sorted(own.items(), key=lambda kv: (-kv[1]["bytes"], kv[0]))],
         "deepest_path": {"bytes": top[1][0], "path": [{"function": g, "bytes": nodes.get(g, {}).get("bytes", 0)}
                                                       for g in top[1][1]]},
         "unknown": sorted(g for g in reached if nodes.get(g, {}).get("kind", "unknown") == "unknown"),

@@ -245,9 +245,11 @@ def test_size_report_has_the_stack_of_every_function(tiny_untiled):
     build, (_q, _p, _plan, generated) = tiny_untiled
     report = write_size_report(build, generated.arenas)
     stack = report["stack"]
-    assert "tiny_run" in stack["functions"] and "tiny_gd_conv_s8" in stack["functions"]
+    frames = {f["function"]: f["bytes"] for f in stack["functions"]}
+    assert "tiny_run" in frames and "tiny_gd_conv_s8" in frames
+    assert [f["bytes"] for f in stack["functions"]] == sorted(frames.values(), reverse=True)
     assert stack["deepest_path"]["path"][0]["function"].startswith("tiny_")
-    assert stack["deepest_path"]["bytes"] >= max(f["bytes"] for f in stack["functions"].values())
+    assert stack["deepest_path"]["bytes"] >= max(frames.values())
     assert not stack["over_function_limit"] and not stack["path_over_limit"], stack
 
 

@@ -7,6 +7,9 @@
  * -DGD_LAYER_DUMP calls tiny_layer_dump() after every layer whose output exists whole;
  * -DGD_PROFILE calls tiny_profile_mark(-1) at the start of tiny_run and tiny_profile_mark(k)
  * after step k (the application times the steps; benchmarks/m55_instructions.py does).
+ * Every call is a block of its own: the compound literals it passes (bands, CMSIS-NN dims) live
+ * only there, so the compiler reuses their stack slots (one frame of tiny_run, not one slot
+ * per call).
  */
 #include <stddef.h>
 #include <string.h>
@@ -368,47 +371,47 @@ int tiny_run(void)
 {
     GD_MARK(-1);
     /* op c1 (Conv): 55296 MACs */
-    gd_conv_s8(&tiny_op0_p, &(const gd_band_t){0, 16, 0}, T0, T1);
+    { gd_conv_s8(&tiny_op0_p, &(const gd_band_t){0, 16, 0}, T0, T1); }
     GD_DUMP(0, "r1", T1, 3072);
     GD_CHECK_GUARDS(0);
     GD_MARK(0);
     /* op pool1 (MaxPool): 3072 MACs */
-    gd_maxpool_s8(&tiny_op1_p, &(const gd_band_t){0, 8, 0}, T1, T2);
+    { gd_maxpool_s8(&tiny_op1_p, &(const gd_band_t){0, 8, 0}, T1, T2); }
     GD_DUMP(1, "p1", T2, 768);
     GD_CHECK_GUARDS(1);
     GD_MARK(1);
     /* op s1 (Conv): 3072 MACs */
-    gd_conv_s8(&tiny_op3_p, &(const gd_band_t){0, 16, 0}, T1, T4);
+    { gd_conv_s8(&tiny_op3_p, &(const gd_band_t){0, 16, 0}, T1, T4); }
     GD_DUMP(2, "s1o", T4, 384);
     GD_CHECK_GUARDS(2);
     GD_MARK(2);
     /* op c2 (Conv): 55296 MACs */
-    gd_conv_s8(&tiny_op2_p, &(const gd_band_t){0, 8, 0}, T2, T3);
+    { gd_conv_s8(&tiny_op2_p, &(const gd_band_t){0, 8, 0}, T2, T3); }
     GD_DUMP(3, "r2", T3, 768);
     GD_CHECK_GUARDS(3);
     GD_MARK(3);
     /* op sigmoid (Sigmoid): 384 MACs */
-    gd_lut_s8(&tiny_op4_p, T4, T5, 384);
+    { gd_lut_s8(&tiny_op4_p, T4, T5, 384); }
     GD_DUMP(4, "score", T5, 384);
     GD_CHECK_GUARDS(4);
     GD_MARK(4);
     /* op dw (Conv): 6912 MACs */
-    gd_conv_s8(&tiny_op5_p, &(const gd_band_t){0, 8, 0}, T3, T6);
+    { gd_conv_s8(&tiny_op5_p, &(const gd_band_t){0, 8, 0}, T3, T6); }
     GD_DUMP(5, "dwo", T6, 768);
     GD_CHECK_GUARDS(5);
     GD_MARK(5);
     /* op residual (Add): 768 MACs */
-    gd_add_s8(&tiny_op6_p, T6, T3, T7);
+    { gd_add_s8(&tiny_op6_p, T6, T3, T7); }
     GD_DUMP(6, "res", T7, 768);
     GD_CHECK_GUARDS(6);
     GD_MARK(6);
     /* op d1 (Conv): 3072 MACs */
-    gd_conv_s8(&tiny_op7_p, &(const gd_band_t){0, 8, 0}, T7, T8);
+    { gd_conv_s8(&tiny_op7_p, &(const gd_band_t){0, 8, 0}, T7, T8); }
     GD_DUMP(7, "d1o", T8, 384);
     GD_CHECK_GUARDS(7);
     GD_MARK(7);
     /* op div (L2Norm): 1152 MACs */
-    gd_l2norm_s8(&tiny_op8_p, T8, T9);
+    { gd_l2norm_s8(&tiny_op8_p, T8, T9); }
     GD_DUMP(8, "desc", T9, 384);
     GD_CHECK_GUARDS(8);
     GD_MARK(8);
