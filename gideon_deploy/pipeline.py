@@ -180,6 +180,7 @@ class Build:
     generated: Any = None
     verification: dict | None = None
     sizes: dict | None = None
+    stack: dict | None = None      # size_report.json's "stack" (codegen/stack.py)
     seconds: dict[str, float] = field(default_factory=dict)
 
 
@@ -331,7 +332,8 @@ def stage_codegen(b: Build) -> None:
     cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
     b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost, backend=b.backend,
                               dropin=b.dropin, share_io=b.share_io)
-    b.sizes = write_size_report(b.out, b.generated.arenas, b.dropin.arena == "static").get("sizes")
+    report = write_size_report(b.out, b.generated.arenas, b.dropin.arena == "static")
+    b.sizes, b.stack = report.get("sizes"), report.get("stack")
 
 
 def stage_verify(b: Build) -> None:
@@ -377,6 +379,13 @@ def summary_of(b: Build) -> dict[str, Any]:
         s["worst_sqnr_db"] = min(finite) if finite else None
     if b.sizes:
         s["code_size_bytes"] = dict(sorted(b.sizes.items()))
+    if b.stack:
+        frames = b.stack["functions"]
+        s["stack_bytes"] = {"deepest_path": b.stack["deepest_path"]["bytes"],
+                            "largest_function": frames[0]["bytes"] if frames else 0,
+                            "largest": frames[0]["function"] if frames else None}
+    s["c"] = {"name": b.dropin.name, "arena": b.dropin.arena, "weights_in_sram": b.dropin.weights_in_sram,
+              "share_io": b.share_io}
     s["verification"] = b.verification or {"identical": None, "note": "not run (pass --verify)"}
     return s
 
@@ -395,6 +404,14 @@ def format_summary(s: Mapping[str, Any]) -> str:
         rows.append(("energy", f"{s['energy_mj']:.3f} mJ per inference"))
     if s.get("code_size_bytes"):
         rows.append(("code size (ARM)", ", ".join(f"{k} {v:,} B" for k, v in s["code_size_bytes"].items())))
+    if s.get("stack_bytes"):
+        st = s["stack_bytes"]
+        rows.append(("stack (ARM)", f"deepest call path {st['deepest_path']:,} B, largest frame "
+                                    f"{st['largest_function']:,} B ({st['largest']})"))
+    if s.get("c"):
+        rows.append(("C", f"BUILD/c, prefix {s['c']['name']}_, arena {s['c']['arena']}"
+                          + (", weights in SRAM" if s["c"]["weights_in_sram"] else "")
+                          + (", io shared" if s["c"]["share_io"] else "")))
     if s.get("worst_sqnr_db") is not None:
         hint = "" if s.get("observer") == "percentile" else "; try --observer percentile"
         low = f" (LOW: see quant_report.json low_sqnr_ops{hint})" if s["worst_sqnr_db"] < LOW_SQNR_DB else ""

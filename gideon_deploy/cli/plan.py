@@ -36,10 +36,15 @@ def _load(model: str, target_name: str, input_shapes: tuple[str, ...], calib: st
     return target, qgraph, how, pipeline.kernel_scratch(qgraph, target, **kernels)
 
 
+share_io_option = click.option("--share-io", is_flag=True,
+                                help="Plan as compile --share-io: intermediates may reuse the input/output bytes.")
+
+
 @click.command("plan")
 @click.argument("model", type=click.Path(dir_okay=False))
 @target_option
 @tile_option
+@share_io_option
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write the plan as JSON.")
 @click.option("--svg", "svg_path", type=click.Path(dir_okay=False), help="Write the memory-over-time picture.")
 @click.option("--tensors/--no-tensors", default=True, show_default=True, help="List every tensor's placement.")
@@ -50,23 +55,22 @@ def _load(model: str, target_name: str, input_shapes: tuple[str, ...], calib: st
 @calib_option
 @kernel_options
 @input_shape_option
-def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, max_activations, pareto, profile, calib,
-             kernels, cmsis_nn, cmsis_core,
-             input_shapes) -> None:
+def plan_cmd(model, target_name, tile, share_io, json_path, svg_path, tensors, max_activations, pareto, profile,
+             calib, kernels, cmsis_nn, cmsis_core, input_shapes) -> None:
     """Plan MODEL's memory on the target: order, tiling, pools, offsets (float ONNX is quantized first)."""
     for path, option in ((json_path, "--json"), (svg_path, "--svg")):
         if path:
             check_output_path(path, option)
     target, qgraph, how, scratch = _load(model, target_name, input_shapes, calib,
                                          dict(kernels=kernels, cmsis_nn=cmsis_nn, cmsis_core=cmsis_core))
-    plan = pipeline.plan_model(qgraph, target, tile, max_activations, profile, scratch)
+    plan = pipeline.plan_model(qgraph, target, tile, max_activations, profile, scratch, share_io)
     click.echo(f"model {model} ({how}, {len(qgraph.ops)} ops)")
     click.echo(format_report(plan, target, tensors=tensors), nl=False)
     data = plan_to_json(plan)
     if pareto:
         from ..plan.frontier import format_frontier, frontier_to_json
 
-        points = pipeline.frontier(qgraph, target, tile, profile, scratch)
+        points = pipeline.frontier(qgraph, target, tile, profile, scratch, share_io)
         click.echo(format_frontier(points, plan), nl=False)
         data["frontier"] = frontier_to_json(points)
     if json_path:
@@ -81,6 +85,7 @@ def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, max_activat
 @click.argument("model", type=click.Path(dir_okay=False))
 @target_option
 @tile_option
+@share_io_option
 @click.option("--max-activations", type=SIZE, help="Limit on the activation peak, e.g. 1MiB or 700KB "
               "(with --tile auto the plan is made to meet it at the least latency).")
 @click.option("--max-weights", type=SIZE, help="Limit on the weights, e.g. 1.5MiB.")
@@ -90,7 +95,7 @@ def plan_cmd(model, target_name, tile, json_path, svg_path, tensors, max_activat
 @calib_option
 @kernel_options
 @input_shape_option
-def check_cmd(model, target_name, tile, max_activations, max_weights, max_latency_ms, profile, json_path,
+def check_cmd(model, target_name, tile, share_io, max_activations, max_weights, max_latency_ms, profile, json_path,
               calib, kernels, cmsis_nn, cmsis_core, input_shapes) -> None:
     """Exit 0 when MODEL meets every given limit, else exit 5 with one line per violated limit."""
     if max_activations is None and max_weights is None and max_latency_ms is None:
@@ -105,9 +110,9 @@ def check_cmd(model, target_name, tile, max_activations, max_weights, max_latenc
     target, qgraph, _, scratch = _load(model, target_name, input_shapes, calib,
                                        dict(kernels=kernels, cmsis_nn=cmsis_nn, cmsis_core=cmsis_core))
     try:
-        plan, no_plan = pipeline.plan_model(qgraph, target, tile, max_activations, profile, scratch), None
+        plan, no_plan = pipeline.plan_model(qgraph, target, tile, max_activations, profile, scratch, share_io), None
     except BudgetExceededError as exc:   # no plan fits: check the default one, say what the smallest is
-        plan = pipeline.plan_model(qgraph, target, tile, None, profile, scratch)
+        plan = pipeline.plan_model(qgraph, target, tile, None, profile, scratch, share_io)
         no_plan = "note: " + str(exc).removeprefix("over budget: ")   # the limit's own line says "over budget"
     latency = None
     if max_latency_ms is not None:

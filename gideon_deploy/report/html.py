@@ -96,6 +96,10 @@ def render_summary(data: BuildData, target: Target) -> str:
         rows.append(("onnxruntime agreement (QDQ reference)", f"{100 * agree['identical_fraction']:.2f}% identical, "
                      f"max {agree['max_lsb']} LSB"))
     rows.append(("C kernels", escape(str((data.summary or {}).get("kernels", "not recorded (older build)")))))
+    stack = (data.summary or {}).get("stack_bytes")
+    if isinstance(stack, dict) and all(isinstance(stack.get(k), int) for k in ("deepest_path", "largest_function")):
+        rows.append(("stack (Cortex-M55)", escape(f"deepest call path {stack['deepest_path']:,} B, largest frame "
+                                                  f"{stack['largest_function']:,} B ({stack['largest']})")))
     rows.append(("verification", _verification(data.summary)))
     out = ['<section id="summary"><h2>Summary</h2><table>']
     out += [_row([k, v]) for k, v in rows]

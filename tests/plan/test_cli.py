@@ -51,13 +51,17 @@ def test_check_passes(plan_json, tmp_path):
 
 def test_check_fails_with_one_line_per_limit(plan_json, tmp_path):
     peak, weights = plan_json["activations_peak_bytes"], plan_json["weights_bytes"]
-    result = run("check", MODEL, "--max-activations", f"{peak - 1}B", "--max-weights", "10KB",
+    # below the input and output alone (their bytes are never shared without --share-io): no plan fits,
+    # and the default plan is reported (a plan searched within peak - 1 may fit: the default plan,
+    # with its streamed stem, is not always the smallest)
+    limit = 1000
+    result = run("check", MODEL, "--max-activations", f"{limit}B", "--max-weights", "10KB",
                  "--json", tmp_path / "v.json")
     assert result.exit_code == EXIT_BUDGET
     lines = [l for l in result.output.splitlines() if l.startswith("over budget")]
     assert lines == [f"over budget: activations {peak:,} B" + lines[0].split(f"{peak:,} B", 1)[1],
                      lines[1]]
-    assert f"> limit {peak - 1:,} B" in lines[0]
+    assert f"> limit {limit:,} B" in lines[0]
     assert f"weights {weights:,} B" in lines[1] and "> limit 10,000 B" in lines[1]
     verdict = json.loads((tmp_path / "v.json").read_text())
     assert not verdict["ok"] and len(verdict["violations"]) == 2
@@ -116,3 +120,12 @@ def test_check_latency_calls_the_cost_model(shared, monkeypatch):
     assert "over budget: latency 20.000 ms > limit 10.000 ms" in result.output
     assert seen["target"] == "stm32n6" and seen["profile"] == "nominal" and seen["plan"].order
     assert run("check", MODEL, "--max-latency-ms", "25").exit_code == 0
+
+
+def test_share_io_lets_intermediates_reuse_the_input_and_output(plan_json, tmp_path):
+    """The default plan keeps the input and output bytes for the whole run (compile's default);
+    --share-io plans them like any tensor: a lower peak on this model."""
+    path = tmp_path / "shared.json"
+    result = run("plan", MODEL, "--share-io", "--no-tensors", "--json", path)
+    assert result.exit_code == 0, result.output
+    assert json.loads(path.read_text())["activations_peak_bytes"] < plan_json["activations_peak_bytes"]
