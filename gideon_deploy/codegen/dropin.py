@@ -73,18 +73,23 @@ def check_arena(arena: str) -> str:
     return arena
 
 
-DEFINITION = re.compile(r"^(?!static\b|typedef\b|extern\b|#|/|\s)[A-Za-z_][\w \t\*]*?\b(gd_\w+)\s*\(", re.M)
+# an external function or object: starts in column 0, not static/typedef/extern, the gd_ name followed
+# by "(" (a function), "[" or "=" (a table)
+DEFINITION = re.compile(r"^(?!static\b|typedef\b|extern\b|#|/|\s)[A-Za-z_][\w \t\*]*?\b(gd_\w+)\s*[\(\[=]", re.M)
 IDENT = re.compile(r"\bgd_\w+\b")
 
 
 def kernel_functions(sources: dict[str, str]) -> dict[str, set[str]]:
-    """File name -> the external functions it defines (a definition starts in column 0, not static)."""
+    """File name -> the external functions and tables it defines (a definition starts in column 0,
+    not static)."""
     return {f: set(DEFINITION.findall(text)) for f, text in sources.items() if f.endswith(".c")}
 
 
 def needed_kernel_files(sources: dict[str, str], generated: str) -> list[str]:
-    """The kernel files the generated code reaches (by the names it uses, transitively), all headers,
-    and the keypoint post-processing (part of the API)."""
+    """The kernel files the generated code reaches (a .c file is kept when it defines a gd_ name that
+    the generated code or a kept file uses), all headers, and the keypoint post-processing (part of
+    the API). A name used only inside a header's static inline function does not count: call the
+    kernel, not a header wrapper, from the generated code (the link tests would fail otherwise)."""
     defines = kernel_functions(sources)
     owner = {fn: f for f, fns in defines.items() for fn in fns}
     todo, keep = set(IDENT.findall(generated)), {f for f in sources if f.endswith(".h") or "keypoints" in f}

@@ -291,3 +291,15 @@ def test_inputs_and_outputs_keep_their_bytes_unless_share_io(tmp_path):
                 continue
             assert b.offset >= a.offset + a.size or a.offset >= b.offset + b.size, (name, other)
     assert plan.activations_peak_bytes > shared.activations_peak_bytes
+
+
+def test_only_the_kernel_files_the_model_reaches_are_copied():
+    """A .c file is kept when the generated code, or a kept file, uses a gd_ name it defines."""
+    from gideon_deploy.codegen.dropin import needed_kernel_files, prefix_header, DropIn
+
+    sources = {"gd_a.c": "void gd_a(void)\n{\n    gd_b();\n}\n", "gd_b.c": "int gd_b(void)\n{\n    return 1;\n}\n",
+               "gd_c.c": "void gd_c(void)\n{\n}\nconst int gd_table[2] = {0, 1};\n", "gd_k.h": "void gd_c(void);\n",
+               "gd_keypoints.c": "void gd_kp(void)\n{\n}\n"}
+    assert needed_kernel_files(sources, "gd_a();") == ["gd_a.c", "gd_b.c", "gd_k.h", "gd_keypoints.c"]
+    assert needed_kernel_files(sources, "x = gd_table[1];") == ["gd_c.c", "gd_k.h", "gd_keypoints.c"]
+    assert "#define gd_table net_gd_table" in prefix_header(DropIn("net"), ["gd_table"])
