@@ -202,12 +202,13 @@ def test_make_fragment_builds_a_program(tmp_path):
 def test_cmake_builds_the_static_library_for_the_cortex_m55(tmp_path, cmsis_nn):
     if shutil.which("cmake") is None:
         pytest.skip("cmake is not installed (optional: the CMakeLists.txt is generated anyway)")
-    build = tmp_path / "cm"
+    build, other = tmp_path / "cm", tmp_path / "cm2"
     tiny_build(build, "off", name="cm", kernels="cmsis-nn", cmsis_nn=cmsis_nn)
+    tiny_build(other, "off", name="cm2", kernels="cmsis-nn", cmsis_nn=cmsis_nn, model=gideon_head_onnx())
     (tmp_path / "proj").mkdir()
-    (tmp_path / "proj" / "CMakeLists.txt").write_text(
+    (tmp_path / "proj" / "CMakeLists.txt").write_text(   # two models: one shared CMSIS-NN target
         "cmake_minimum_required(VERSION 3.13)\nproject(app C)\n"
-        f'add_subdirectory("{build / "c"}" cm)\n')
+        f'add_subdirectory("{build / "c"}" cm)\nadd_subdirectory("{other / "c"}" cm2)\n')
     flags = " ".join(WARN_FLAGS + ["-mcpu=cortex-m55", "-mthumb", "-mfloat-abi=hard"]).replace("-Werror ", "")
     run_tool(["cmake", "-S", str(tmp_path / "proj"), "-B", str(tmp_path / "out"), "-DCMAKE_SYSTEM_NAME=Generic",
               "-DCMAKE_C_COMPILER=arm-none-eabi-gcc", "-DCMAKE_TRY_COMPILE_TARGET_TYPE=STATIC_LIBRARY",
@@ -218,6 +219,9 @@ def test_cmake_builds_the_static_library_for_the_cortex_m55(tmp_path, cmsis_nn):
     symbols = global_symbols([str(lib)])
     assert {"cm_init", "cm_run", "cm_gd_kp_detect"} <= symbols
     assert (tmp_path / "out" / "cm" / "libgd_cmsis_nn.a").is_file()
+    assert {"cm2_init", "cm2_run"} <= global_symbols([str(tmp_path / "out" / "cm2" / "libcm2.a")])
+    cmsis = global_symbols([str(tmp_path / "out" / "cm" / "libgd_cmsis_nn.a")])
+    assert {"arm_convolve_s8", "arm_depthwise_conv_s8"} & cmsis and not [s for s in cmsis if s.startswith("cm")]
 
 
 def test_stack_report_walks_the_deepest_path(tmp_path):
