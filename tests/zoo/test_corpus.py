@@ -38,7 +38,7 @@ FAMILIES = {
 
 @pytest.fixture
 def no_size_report(monkeypatch):
-    monkeypatch.setattr(codegen_compile, "write_size_report", lambda out, arenas: {})
+    monkeypatch.setattr(codegen_compile, "write_size_report", lambda out, arenas, *args, **kwargs: {})
 
 
 @pytest.mark.parametrize("name", list(FAMILIES))
