@@ -7,7 +7,9 @@ lets conv a write rows 0..11 of y and conv b rows 12..23, and the Sigmoid overwr
 which dies there. Two sources: the float model (compile calibrates it and gives the concat's
 inputs y's grid) and a QDQ export of it with b on twice y's scale (the concat then
 requantizes b's rows in place, element by element). Peak by
-hand: r + y = 1536 + 3072 = 4608 B, against a + b + y = 6144 B when copying.
+hand: r + y = 1536 + 3072 = 4608 B with --share-io, against a + b + y = 6144 B when copying;
+by default the input image (576 B) and the output (1536 B) are live for the whole run, so
+4608 + 576 + 1536 = 6720 B.
 
 Oracle: `compile --verify host` runs the generated C (arena offsets as planned, so a,
 b, y and s share bytes) against the int8 interpreter (which shares nothing): bit-exact.
@@ -69,14 +71,16 @@ def qdq_with_own_grids(tmp_path) -> Path:
     return path
 
 
+@pytest.mark.parametrize("share_io", [False, True], ids=["io_kept", "share_io"])
 @pytest.mark.parametrize("source", ["float", "qdq"], ids=["float_calibrated", "qdq_own_grids"])
-def test_inplace_concat_and_sigmoid_compile_bit_exact_on_the_host(tmp_path, source):
+def test_inplace_concat_and_sigmoid_compile_bit_exact_on_the_host(tmp_path, source, share_io):
     path = tmp_path / "inplace.onnx"
     if source == "float":
         onnx.save(inplace_model(), str(path))
     else:
         path = qdq_with_own_grids(tmp_path)
-    summary = compile_model(path, tmp_path / "build", samples=4, tile="off", verify_on="host", log=lambda s: None)
+    summary = compile_model(path, tmp_path / "build", samples=4, tile="off", verify_on="host", log=lambda s: None,
+                            share_io=share_io)
     assert summary["verification"]["identical"] is True
     if source == "float":
         grids = json.loads((tmp_path / "build" / "quant_report.json").read_text())["tensors"]
@@ -93,4 +97,5 @@ def test_inplace_concat_and_sigmoid_compile_bit_exact_on_the_host(tmp_path, sour
     assert tensors["a"]["alias_of"] == "y" and tensors["a"]["offset"] == y["offset"]
     assert tensors["b"]["alias_of"] == "y" and tensors["b"]["offset"] == y["offset"] + H * W * C
     assert tensors["s"]["offset"] == y["offset"] and tensors["s"]["alias_of"] is not None
-    assert plan["activations_peak_bytes"] == (H * W * C) + 2 * (H * W * C)   # r + y, by hand
+    io = 0 if share_io else 3 * H * W + 4 * 2 * H * W          # image and out, pinned
+    assert plan["activations_peak_bytes"] == (H * W * C) + 2 * (H * W * C) + io   # r + y (+ io), by hand
