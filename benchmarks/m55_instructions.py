@@ -88,6 +88,15 @@ def parse_marks(data: bytes) -> tuple[float, float, list[float]]:
     return per_tick, bracket, [float(d) * per_tick - bracket for d in np.diff(marks)]
 
 
+def parse_post(path: Path, per_tick: float, bracket: float) -> dict | None:
+    """The keypoint post-processing of one frame (bench_main.c post.bin), when the model has it."""
+    if not path.exists():
+        return None
+    w = np.frombuffer(path.read_bytes(), dtype="<u8").astype(np.float64)
+    return {"detect": (w[1] - w[0]) * per_tick - bracket, "describe": (w[2] - w[1]) * per_tick - bracket,
+            "keypoints": int(w[3])}
+
+
 def sites_of(build: Path) -> list[dict]:
     sites = []
     for m in SITE.finditer((build / "gd_model.c").read_text()):
@@ -183,6 +192,7 @@ def measure(model: str, kernels: str, opts: list[str], out: Path, cmsis_nn: str)
     for opt in opts:
         work = Path(tempfile.mkdtemp(prefix="m55-", dir=out))
         per_tick, bracket, steps = parse_marks(run_counted(model_firmware(build, work, opt), work))
+        post = parse_post(work / "post.bin", per_tick, bracket)
         sites = sites_of(build)
         ops = {op.name: op for op in qgraph.ops}
         for site in sites:   # MACs as macs.py counts them (conv and FC), and the output elements
@@ -192,13 +202,17 @@ def measure(model: str, kernels: str, opts: list[str], out: Path, cmsis_nn: str)
         if len(sites) != len(steps):
             sys.exit(f"{build}: {len(sites)} call sites but {len(steps)} measured steps")
         run = {"instructions_per_tick": per_tick, "bracket": bracket, "total": sum(steps),
-               "steps": [dict(s, instructions=n) for s, n in zip(sites, steps)]}
+               "steps": [dict(s, instructions=n) for s, n in zip(sites, steps)], "post": post}
         if kernels == "cmsis-nn":
             elf, names = direct_firmware(build, work, opt, cmsis_nn)
             run["direct"] = direct_counts(run_counted(elf, work), per_tick, names)
         result["runs"][opt] = run
         print(f"{result['model']} {kernels} {opt}: {run['total'] / 1e6:.1f} M instructions, "
               f"{run['total'] / macs:.3f} per MAC ({per_tick:.3f} instructions per tick)", flush=True)
+        if post:
+            print(f"  post-processing: {post['detect'] + post['describe']:,.0f} instructions "
+                  f"({post['keypoints']} keypoints), {100 * (post['detect'] + post['describe']) / run['total']:.2f} % "
+                  "of the network", flush=True)
     return result
 
 
@@ -208,6 +222,16 @@ def table(results: list[dict]) -> str:
         for opt, run in r["runs"].items():
             lines.append(f"| {r['model']} | {r['kernels']} | {opt} | {run['total'] / 1e6:,.1f} M | "
                          f"{run['total'] / r['macs']:.3f} | {r['macs'] / 1e6:,.1f} M |")
+    posts = [(r, opt, run["post"]) for r in results for opt, run in r["runs"].items() if run.get("post")]
+    if posts:
+        lines += ["", "Keypoint post-processing of one frame after `gd_model_run` (bench_main.c: threshold, NMS and "
+                  "top-K, then the descriptors; random int8 input):", "",
+                  "| model | kernels | opt | keypoints | detect | describe | total | share of the network |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r, opt, p in posts:
+            total = p["detect"] + p["describe"]
+            lines.append(f"| {r['model']} | {r['kernels']} | {opt} | {p['keypoints']} | {p['detect']:,.0f} | "
+                         f"{p['describe']:,.0f} | {total:,.0f} | {100 * total / r['runs'][opt]['total']:.2f} % |")
     lines += ["", "Per step: instructions, per MAC for the layers with MACs, else per output element; "
               "`direct` = the same CMSIS-NN call alone in a firmware of its own, `ratio` = step / direct:", ""]
     for r in results:

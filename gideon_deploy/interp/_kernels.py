@@ -195,14 +195,29 @@ def lut(x: np.ndarray, p: LutParams) -> np.ndarray:
     return p.table[chan, idx]
 
 
+def bit_length(x: np.ndarray) -> np.ndarray:
+    """Bit length of every value of an int64 array in [0, 2^32] (0 for 0)."""
+    powers = np.int64(1) << np.arange(34, dtype=np.int64)
+    return np.searchsorted(powers, np.asarray(x, dtype=np.int64), side="right").astype(np.int64)
+
+
+def reciprocal(r: np.ndarray, inv_norm: int, recip_shift: int) -> tuple[np.ndarray, np.ndarray]:
+    """contract.py's recip(r) for 1 <= r < 2^32: (m, sh) with m 2^(sh-31) ~ inv_output_scale 2^-16 ... / r."""
+    r = np.asarray(r, dtype=np.int64)
+    b = bit_length(r)
+    d16 = np.where(b > 16, r >> np.maximum(b - 16, 0), r << np.maximum(16 - b, 0))
+    m = (np.int64(inv_norm) << 16) // d16
+    return m, np.minimum(recip_shift - b, 23)
+
+
 def softmax(x: np.ndarray, p: SoftmaxParams, dtype: str, where: str) -> np.ndarray:
     xi = x.astype(np.int64)
     d = xi.max(axis=p.axis, keepdims=True) - xi
     e = p.exp_table.astype(np.int64)[d]
     total = e.sum(axis=p.axis, keepdims=True)
     check_int32(total, where)
-    half = np.int64(1) << (p.inv_scale_bits - 1)
-    y = (e * p.inv_output_scale + total * half) // (total << p.inv_scale_bits)
+    m, sh = reciprocal(total, p.inv_norm, p.recip_shift)
+    y = requantize(e, m, sh)
     return clamp_cast(y + p.output_offset, p.activation_min, p.activation_max, dtype)
 
 
@@ -219,8 +234,9 @@ def l2norm(x: np.ndarray, p: L2NormParams, dtype: str, where: str) -> np.ndarray
     v = x.astype(np.int64) + p.input_offset
     ss = (v * v).sum(axis=p.axis, keepdims=True)
     check_int32(ss, where)
-    r = np.maximum(isqrt(ss << (2 * p.norm_frac_bits)), p.min_norm)
-    num = v * p.inv_output_scale
-    q = (2 * np.abs(num) + r) // (2 * r)
-    y = np.where(num < 0, -q, q) + p.output_offset
+    t = (32 - bit_length(ss)) // 2        # ss << 2t in [2^30, 2^32)
+    r = np.maximum(isqrt(ss << (2 * t)) << (p.norm_frac_bits - t), p.min_norm)
+    m, sh = reciprocal(r, p.inv_norm, p.recip_shift)
+    q = requantize(np.abs(v), m, sh)
+    y = np.where(v < 0, -q, q) + p.output_offset
     return clamp_cast(y, p.activation_min, p.activation_max, dtype)

@@ -78,20 +78,32 @@ Arithmetic (all integer at run time; see fixedpoint.py for ``requantize``)
   activation bounds; PRelu with per-channel slopes has one table per channel.
 - softmax: ``d = max - x`` in [0, 255]; ``e = exp_table[d] =
   round(exp(-s_in d) 2^exp_bits)`` (int32, exp_bits chosen so N 2^exp_bits <
-  2^31); ``sum = sum e`` (int32); ``y = output_offset + floor((e *
-  inv_output_scale + sum 2^15) / (sum 2^16))`` (int64, i.e. round half up)
-  with inv_output_scale = round(2^16 / s_out); then clamp.
-- L2 normalisation: ``v = x + input_offset``, ``ss = sum v^2`` (int32),
-  ``r = max(isqrt(ss << 32), min_norm)`` (exact floor square root on int64,
-  min_norm = max(1, round(eps / s_in 2^16))), ``y = output_offset +
-  round_half_away(v * inv_output_scale / r)`` (int64), clamp.
+  2^31); ``sum = sum e`` (int32); then one reciprocal per vector,
+  ``(m, sh) = recip(sum)``, and ``y = output_offset + requantize(e, m, sh)``,
+  clamp. No 64-bit division anywhere (the reciprocal takes two 32-bit ones).
+- L2 normalisation: ``v = x + input_offset``, ``ss = sum v^2`` (int32); ss
+  normalised by an even shift, ``ss_n = ss << 2t`` in [2^30, 2^32), ``r =
+  max(isqrt(ss_n) << (16 - t), min_norm)`` (a 16-bit exact square root: r is
+  sqrt(ss) 2^16 to 16 significant bits; r = min_norm when ss = 0, min_norm =
+  max(1, round(eps / s_in 2^16))), ``(m, sh) = recip(r)``, ``y = output_offset
+  + sign(v) requantize(|v|, m, sh)``, clamp.
+- ``recip(r)`` for 1 <= r < 2^32 (both ops): ``b = bitlen(r)``, ``d16`` = the
+  top 16 bits of r (``r >> (b - 16)``, or ``r << (16 - b)`` when b < 16), ``m
+  = floor(inv_norm 2^16 / d16)`` in (2^29, 2^31) (two 32-bit divisions: ``q1 =
+  inv_norm / d16``, then the remainder's 16 bits), ``sh = min(recip_shift - b,
+  23)``; ``inv_norm`` = inv_output_scale = round(2^16 / s_out) shifted to
+  [2^29, 2^30) (exactly: a left shift by 30 - c, c = bitlen(inv_output_scale)
+  <= 30), ``recip_shift`` = c - 15 (softmax: then sh <= 0 since sum >=
+  2^exp_bits, which needs c <= exp_bits + 16) or c + 1 (L2; the cap 23 keeps
+  255 << sh in int32 and only touches values that saturate anyway). The real
+  multiplier is inv_output_scale / (sum 2^16), resp. inv_output_scale / r.
 
 Every params dataclass below is frozen; field names are the C struct field
 names. Arrays are numpy int32 (multipliers, shifts, biases, resize indices and
 weights, the softmax exp table), int8/uint8 (weights, lookup tables, constant
 operands) or int64 (Gather indices); everything else is a Python int/bool/str
-or a tuple of ints. Softmax and L2Norm need 64-bit intermediates
-(inv_output_scale * e or v), everything else fits int32.
+or a tuple of ints. Every intermediate fits int32 (products inside the
+requantize are int64 multiplications, never divisions).
 """
 from __future__ import annotations
 
@@ -364,6 +376,8 @@ class SoftmaxParams:
     exp_bits: int
     inv_output_scale: int
     inv_scale_bits: int
+    inv_norm: int
+    recip_shift: int
     output_offset: int
     activation_min: int
     activation_max: int
@@ -377,6 +391,8 @@ class L2NormParams:
     norm_frac_bits: int
     inv_output_scale: int
     inv_scale_bits: int
+    inv_norm: int
+    recip_shift: int
     output_offset: int
     activation_min: int
     activation_max: int

@@ -17,6 +17,16 @@
 #include <stddef.h>
 #include <stdint.h>
 
+/* Helium (M-profile vector extension, integer): the kernels that have a vector path use it when
+ * the compiler targets it (arm-none-eabi-gcc -mcpu=cortex-m55); every other build runs the scalar
+ * C. Both give the same integers (the kernel tests run both: host and QEMU's Cortex-M55). */
+#if defined(__ARM_FEATURE_MVE) && (__ARM_FEATURE_MVE & 1)
+#include <arm_mve.h>
+#define GD_HELIUM 1
+#else
+#define GD_HELIUM 0
+#endif
+
 #define GD_INT32_MIN (-2147483647 - 1)
 #define GD_INT32_MAX 2147483647
 
@@ -114,6 +124,52 @@ static inline uint64_t gd_isqrt_u64(uint64_t n)
         bit >>= 2;
     }
     return root;
+}
+
+/* Number of significant bits of x (0 for 0). */
+static inline int32_t gd_bit_length_u32(uint32_t x)
+{
+#if defined(__GNUC__)
+    return (x == 0u) ? 0 : 32 - (int32_t)__builtin_clz(x);
+#else
+    int32_t b = 0;
+    while (x != 0u) {
+        x >>= 1;
+        ++b;
+    }
+    return b;
+#endif
+}
+
+/* floor(sqrt(n)) exactly for a 32-bit n: Newton's iteration on integers from 2^ceil(bits/2) >= sqrt(n),
+ * which decreases to floor(sqrt(n)) and stops there (32-bit divisions, about five steps). */
+static inline uint32_t gd_isqrt_u32(uint32_t n)
+{
+    uint32_t x, y;
+    if (n < 2u) {
+        return n;
+    }
+    x = 1u << ((gd_bit_length_u32(n) + 1) / 2);   /* <= 2^16, so x + n / x < 2^17 */
+    for (;;) {
+        y = (x + n / x) >> 1;
+        if (y >= x) {
+            return x;
+        }
+        x = y;
+    }
+}
+
+/* The per-vector reciprocal of softmax and L2 norm (intparams/contract.py, recip): for
+ * 1 <= r < 2^32, m = floor(inv_norm 2^16 / d16) with d16 the top 16 bits of r, in (2^29, 2^31),
+ * by two 32-bit divisions (no 64-bit division helper); shift = min(recip_shift - bitlen(r), 23). */
+static inline void gd_reciprocal(uint32_t r, int32_t inv_norm, int32_t recip_shift, int32_t *m, int32_t *shift)
+{
+    const int32_t b = gd_bit_length_u32(r);
+    const uint32_t d16 = (b > 16) ? (r >> (b - 16)) : (r << (16 - b));
+    const uint32_t q1 = (uint32_t)inv_norm / d16;            /* < 2^15 */
+    const uint32_t rem = (uint32_t)inv_norm - q1 * d16;      /* < d16 < 2^16 */
+    *m = (int32_t)((q1 << 16) | ((rem << 16) / d16));
+    *shift = (recip_shift - b < 23) ? (recip_shift - b) : 23;
 }
 
 #endif /* GD_COMMON_H */

@@ -137,12 +137,15 @@ typedef struct {
     int32_t outer, axis_size, inner;
     int32_t axis;
     const int32_t *exp_table;  /* [256], by max - x */
-    int32_t exp_bits, inv_output_scale, inv_scale_bits, output_offset, activation_min, activation_max;
+    int32_t exp_bits, inv_output_scale, inv_scale_bits;
+    int32_t inv_norm, recip_shift;  /* the per-vector reciprocal (gd_reciprocal) */
+    int32_t output_offset, activation_min, activation_max;
 } gd_softmax_params_t;
 
 typedef struct {
     int32_t outer, axis_size, inner;
     int32_t axis, input_offset, min_norm, norm_frac_bits, inv_output_scale, inv_scale_bits;
+    int32_t inv_norm, recip_shift;  /* the per-vector reciprocal (gd_reciprocal) */
     int32_t output_offset, activation_min, activation_max;
 } gd_l2norm_params_t;
 
@@ -199,6 +202,7 @@ void gd_l2norm_vector_s8(const gd_l2norm_params_t *p, const int8_t *input, size_
                          size_t out_stride);
 void gd_reduce_s8(const gd_reduce_params_t *p, const int8_t *input, int8_t *output);
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
+void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count);
 void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_pad_s8(const gd_pad_params_t *p, const int8_t *input, int8_t *output);

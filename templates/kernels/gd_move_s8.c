@@ -2,16 +2,59 @@
  * Nothing here does arithmetic on values except the requantization rule of gd_common.h and
  * table lookups whose tables Python computed.
  */
+#include <string.h>
+
 #include "gd_kernels.h"
 
+/* count bytes from input to output, front to back (memmove: the two may overlap). */
+void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count)
+{
+#if GD_HELIUM
+    int32_t i;
+    for (i = 0; i < count; i += 16) {   /* short runs (a pixel's channels): no call, one predicated tail */
+        const mve_pred16_t pr = vctp8q((uint32_t)(count - i));
+        vstrbq_p_s8(output + i, vldrbq_z_s8(input + i, pr), pr);
+    }
+#else
+    if (count > 0 && input != output) {
+        memmove(output, input, (size_t)count);
+    }
+#endif
+}
+
 /* y = clamp(requantize((x + input_offset) << left_shift, multiplier, shift) + output_offset); a copy when
- * identity. Works in place (input == output). */
+ * identity (or p NULL). Works in place (input == output). The Helium path: vqrdmulh is the SRDHM of
+ * gd_requantize; the rounding shift vrshl rounds half up, so a negative value is first decremented
+ * (RoundingDivideByPOT rounds half away from zero): (x - 1 + 2^(e-1)) >> e is exactly that for x < 0. */
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count)
 {
     int32_t i;
+    if (p == NULL || p->identity) {
+        gd_copy_s8(input, output, count);
+        return;
+    }
+#if GD_HELIUM
+    {
+        const int32_t left = p->left_shift + (p->shift > 0 ? p->shift : 0);
+        const int32_t right = (p->shift > 0) ? 0 : -p->shift;
+        const int32x4_t vleft = vdupq_n_s32(left), vright = vdupq_n_s32(-right);
+        const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+        for (i = 0; i < count; i += 4) {
+            const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
+            int32x4_t v = vshlq_s32(vaddq_n_s32(vldrbq_z_s32(input + i, pr), p->input_offset), vleft);
+            v = vqrdmulhq_n_s32(v, p->multiplier);
+            if (right > 0) {
+                v = vrshlq_s32(vsubq_m_n_s32(v, v, 1, vcmpltq_n_s32(v, 0)), vright);
+            }
+            v = vminq_s32(vmaxq_s32(vaddq_n_s32(v, p->output_offset), lo), hi);
+            vstrbq_p_s32(output + i, v, pr);
+        }
+    }
+#else
     for (i = 0; i < count; ++i) {
         output[i] = (int8_t)gd_requant_one(p, input[i]);
     }
+#endif
 }
 
 /* y = table[x + table_offset], per channel: table[c * 256 + x + table_offset]. table_offset is
@@ -29,13 +72,15 @@ void gd_lut_s8(const gd_lut_params_t *p, const int8_t *input, int8_t *output, in
 /* Concat: out[o, offset_k + j] = requant_k(in_k[o, j]) for outer index o, j < inner[k]. */
 void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8_t *output)
 {
-    int32_t k, o, j, offset = 0;
+    int32_t k, o, offset = 0;
     for (k = 0; k < p->num_inputs; ++k) {
         const int8_t *in = (p->input_consts[k] != NULL) ? p->input_consts[k] : inputs[k];
-        for (o = 0; o < p->outer; ++o) {
-            for (j = 0; j < p->inner[k]; ++j) {
-                output[(size_t)o * (size_t)p->out_inner + (size_t)(offset + j)] =
-                    (int8_t)gd_requant_one(&p->inputs[k], in[(size_t)o * (size_t)p->inner[k] + (size_t)j]);
+        if (p->outer == 1 || p->inner[k] == p->out_inner) {   /* one contiguous block */
+            gd_requant_s8(&p->inputs[k], in, output + offset, p->outer * p->inner[k]);
+        } else {
+            for (o = 0; o < p->outer; ++o) {
+                gd_requant_s8(&p->inputs[k], in + (size_t)o * (size_t)p->inner[k],
+                              output + (size_t)o * (size_t)p->out_inner + (size_t)offset, p->inner[k]);
             }
         }
         offset += p->inner[k];
@@ -54,6 +99,10 @@ void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *outp
             for (c = 0; c < p->out_shape[2]; ++c) {
                 const int32_t src = p->start + a * s[0] + b * s[1] + c * s[2];
                 const int32_t dst = p->out_start + a * o[0] + b * o[1] + c * o[2];
+                if (s[3] == 1 && o[3] == 1) {   /* a contiguous run (a Slice of channels, a Concat part) */
+                    gd_copy_s8(input + src, output + dst, p->out_shape[3]);
+                    continue;
+                }
                 for (d = 0; d < p->out_shape[3]; ++d) {
                     output[dst + d * o[3]] = input[src + d * s[3]];
                 }
@@ -77,6 +126,11 @@ void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const gd_band_t *
             const int8_t *px = row + (size_t)(x / b) * (size_t)in_c;
             const int32_t bx = x % b;
             int8_t *out = output + ((size_t)(y - band->row_begin) * (size_t)out_w + (size_t)x) * (size_t)p->out_c;
+            if (!p->crd) {   /* DCR: the b output pixels of this input pixel and row are one run of b * C */
+                gd_copy_s8(px + (size_t)by * (size_t)b * (size_t)p->out_c, out, b * p->out_c);
+                x += b - 1;
+                continue;
+            }
             for (c = 0; c < p->out_c; ++c) {
                 out[c] = px[p->crd ? ((c * b + by) * b + bx) : ((by * b + bx) * p->out_c + c)];
             }

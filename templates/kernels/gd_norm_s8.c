@@ -1,22 +1,91 @@
-/* gd_norm_s8.c - int8 Softmax and L2 normalisation along one axis, integer only.
+/* gd_norm_s8.c - int8 Softmax and L2 normalisation along one axis, integer only, no 64-bit division.
  *
  * Both run over (outer, axis, inner) with element (o, a, i) at (o * axis_size + a) * inner + i.
  * softmax: d = max - x in [0, 255]; e = exp_table[d] (int32, N * 2^exp_bits < 2^31 so the sum
- *   fits); y = clamp(output_offset + (e * inv_output_scale + sum * 2^(inv_scale_bits-1)) /
- *   (sum * 2^inv_scale_bits)) in int64: both operands are >= 0, so C's truncating division is
- *   the floor of the specification.
- * L2: v = x + input_offset; ss = sum v^2 (int32: |v| <= 255, axis_size < 2^15); r =
- *   max(isqrt(ss * 2^(2 norm_frac_bits)), min_norm); y = clamp(output_offset +
- *   round_half_away(v * inv_output_scale / r)).
+ *   fits); one reciprocal of the sum per vector (gd_reciprocal: two 32-bit divisions), then
+ *   y = clamp(output_offset + requantize(e, m, shift)) (shift <= 0, e >= 0).
+ * L2: v = x + input_offset; ss = sum v^2 (int32: |v| <= 255, axis_size < 2^15); ss_n = ss << 2t in
+ *   [2^30, 2^32); r = max(isqrt32(ss_n) << (norm_frac_bits - t), min_norm); one reciprocal of r;
+ *   y = clamp(output_offset + sign(v) requantize(|v|, m, shift)).
+ * The specification is intparams/contract.py (interp/_kernels.py softmax, l2norm). A contiguous
+ * vector (stride 1, the channel axis of NHWC) takes the Helium path on a Cortex-M55: the same
+ * integers (vqrdmulh is the SRDHM of gd_requantize and vrshl its rounding shift for values >= 0,
+ * which is why the L2 norm works on |v|).
  */
 #include "gd_kernels.h"
+
+#if GD_HELIUM
+static void softmax_helium(const gd_softmax_params_t *p, const int8_t *input, int8_t *output)
+{
+    const int32_t n = p->axis_size;
+    int8x16_t vmax = vdupq_n_s8(-128);
+    int32x4_t vm, vsh;
+    int32_t i, max, sum = 0, m, shift;
+    for (i = 0; i < n; i += 16) {
+        const mve_pred16_t pr = vctp8q((uint32_t)(n - i));
+        vmax = vmaxq_m_s8(vmax, vmax, vldrbq_z_s8(input + i, pr), pr);
+    }
+    max = vmaxvq_s8(-128, vmax);
+    vm = vdupq_n_s32(max);
+    for (i = 0; i < n; i += 4) {
+        const mve_pred16_t pr = vctp32q((uint32_t)(n - i));
+        const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_z_s32(input + i, pr)));
+        sum = vaddvaq_s32(sum, vldrwq_gather_shifted_offset_z_s32(p->exp_table, d, pr));
+    }
+    gd_reciprocal((uint32_t)sum, p->inv_norm, p->recip_shift, &m, &shift);
+    vsh = vdupq_n_s32(shift);
+    for (i = 0; i < n; i += 4) {
+        const mve_pred16_t pr = vctp32q((uint32_t)(n - i));
+        const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_z_s32(input + i, pr)));
+        int32x4_t q = vrshlq_s32(vqrdmulhq_n_s32(vldrwq_gather_shifted_offset_z_s32(p->exp_table, d, pr), m), vsh);
+        q = vaddq_n_s32(q, p->output_offset);
+        q = vminq_s32(vmaxq_s32(q, vdupq_n_s32(p->activation_min)), vdupq_n_s32(p->activation_max));
+        vstrbq_p_s32(output + i, q, pr);
+    }
+}
+
+static void l2norm_helium(const gd_l2norm_params_t *p, uint32_t r, const int8_t *input, int8_t *output)
+{
+    const int32_t n = p->axis_size;
+    int32x4_t vleft, vright;
+    int32_t i, m, shift;
+    gd_reciprocal(r, p->inv_norm, p->recip_shift, &m, &shift);
+    vleft = vdupq_n_s32(shift > 0 ? shift : 0);
+    vright = vdupq_n_s32(shift < 0 ? shift : 0);
+    for (i = 0; i < n; i += 4) {
+        const mve_pred16_t pr = vctp32q((uint32_t)(n - i));
+        const int32x4_t v = vaddq_n_s32(vldrbq_z_s32(input + i, pr), p->input_offset);
+        int32x4_t q = vrshlq_s32(vqrdmulhq_n_s32(vshlq_s32(vabsq_s32(v), vleft), m), vright);
+        q = vnegq_m_s32(q, q, vcmpltq_n_s32(v, 0));
+        q = vaddq_n_s32(q, p->output_offset);
+        q = vminq_s32(vmaxq_s32(q, vdupq_n_s32(p->activation_min)), vdupq_n_s32(p->activation_max));
+        vstrbq_p_s32(output + i, q, pr);
+    }
+}
+
+static int32_t sum_squares_helium(const int8_t *input, int32_t n, int32_t offset)
+{
+    int32_t i, ss = 0;
+    for (i = 0; i < n; i += 8) {
+        const mve_pred16_t pr = vctp16q((uint32_t)(n - i));
+        const int16x8_t v = vaddq_n_s16(vldrbq_z_s16(input + i, pr), (int16_t)offset);
+        ss = vmladavaq_p_s16(ss, v, v, pr);
+    }
+    return ss;
+}
+#endif
 
 /* One softmax vector: axis_size values at input[a * in_stride], results at output[a * out_stride]. */
 void gd_softmax_vector_s8(const gd_softmax_params_t *p, const int8_t *input, size_t in_stride, int8_t *output,
                           size_t out_stride)
 {
-    int32_t a, max = -128, sum = 0;
-    int64_t denominator;
+    int32_t a, max = -128, sum = 0, m, shift;
+#if GD_HELIUM
+    if (in_stride == 1 && out_stride == 1) {
+        softmax_helium(p, input, output);
+        return;
+    }
+#endif
     for (a = 0; a < p->axis_size; ++a) {
         const int32_t v = input[(size_t)a * in_stride];
         max = (v > max) ? v : max;
@@ -24,11 +93,10 @@ void gd_softmax_vector_s8(const gd_softmax_params_t *p, const int8_t *input, siz
     for (a = 0; a < p->axis_size; ++a) {
         sum += p->exp_table[max - (int32_t)input[(size_t)a * in_stride]];
     }
-    denominator = (int64_t)sum << p->inv_scale_bits;
+    gd_reciprocal((uint32_t)sum, p->inv_norm, p->recip_shift, &m, &shift);
     for (a = 0; a < p->axis_size; ++a) {
-        const int64_t e = p->exp_table[max - (int32_t)input[(size_t)a * in_stride]];
-        const int64_t q = (e * p->inv_output_scale + ((int64_t)sum << (p->inv_scale_bits - 1))) / denominator;
-        output[(size_t)a * out_stride] = (int8_t)gd_clamp((int32_t)q + p->output_offset, p->activation_min, p->activation_max);
+        const int32_t q = gd_requantize(p->exp_table[max - (int32_t)input[(size_t)a * in_stride]], m, shift);
+        output[(size_t)a * out_stride] = (int8_t)gd_clamp(q + p->output_offset, p->activation_min, p->activation_max);
     }
 }
 
@@ -43,29 +111,38 @@ void gd_softmax_s8(const gd_softmax_params_t *p, const int8_t *input, int8_t *ou
     }
 }
 
-/* round(a / b) half away from zero, b > 0. */
-static int64_t div_round_half_away(int64_t a, int64_t b)
+/* r = max(isqrt(ss << 2t) << (norm_frac_bits - t), min_norm), ss << 2t in [2^30, 2^32). */
+static uint32_t l2_root(const gd_l2norm_params_t *p, int32_t ss)
 {
-    const int64_t mag = ((a < 0 ? -a : a) * 2 + b) / (2 * b);
-    return (a < 0) ? -mag : mag;
+    uint32_t r = 0u;
+    if (ss > 0) {
+        const int32_t t = (32 - gd_bit_length_u32((uint32_t)ss)) / 2;
+        r = gd_isqrt_u32((uint32_t)ss << (2 * t)) << (p->norm_frac_bits - t);
+    }
+    return (r < (uint32_t)p->min_norm) ? (uint32_t)p->min_norm : r;
 }
 
 /* One L2-normalised vector: axis_size values at input[a * in_stride]. */
 void gd_l2norm_vector_s8(const gd_l2norm_params_t *p, const int8_t *input, size_t in_stride, int8_t *output,
                          size_t out_stride)
 {
-    int32_t a, ss = 0;
-    int64_t r;
+    int32_t a, ss = 0, m, shift;
+#if GD_HELIUM
+    if (in_stride == 1 && out_stride == 1) {
+        l2norm_helium(p, l2_root(p, sum_squares_helium(input, p->axis_size, p->input_offset)), input, output);
+        return;
+    }
+#endif
     for (a = 0; a < p->axis_size; ++a) {
         const int32_t v = (int32_t)input[(size_t)a * in_stride] + p->input_offset;
         ss += v * v;
     }
-    r = (int64_t)gd_isqrt_u64((uint64_t)ss << (2 * p->norm_frac_bits));
-    r = (r < p->min_norm) ? p->min_norm : r;
+    gd_reciprocal(l2_root(p, ss), p->inv_norm, p->recip_shift, &m, &shift);
     for (a = 0; a < p->axis_size; ++a) {
-        const int64_t v = (int64_t)input[(size_t)a * in_stride] + p->input_offset;
-        const int64_t q = div_round_half_away(v * p->inv_output_scale, r);
-        output[(size_t)a * out_stride] = (int8_t)gd_clamp((int32_t)q + p->output_offset, p->activation_min, p->activation_max);
+        const int32_t v = (int32_t)input[(size_t)a * in_stride] + p->input_offset;
+        const int32_t q = gd_requantize(v < 0 ? -v : v, m, shift);
+        output[(size_t)a * out_stride] =
+            (int8_t)gd_clamp((v < 0 ? -q : q) + p->output_offset, p->activation_min, p->activation_max);
     }
 }
 

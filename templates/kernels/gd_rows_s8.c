@@ -78,16 +78,13 @@ void gd_concat_rows_s8(const gd_concat_params_t *p, const gd_rows_t *r, const in
 {
     const size_t pixels = (size_t)(r->row_end - r->row_begin) * (size_t)r->width;
     size_t o;
-    int32_t k, j, offset = 0;
+    int32_t k, offset = 0;
     for (k = 0; k < p->num_inputs; ++k) {
         const size_t inner = (size_t)p->inner[k];
         const int8_t *in = (p->input_consts[k] != NULL)
                                ? p->input_consts[k] + (size_t)r->row_begin * (size_t)r->width * inner : inputs[k];
         for (o = 0; o < pixels; ++o) {
-            for (j = 0; j < p->inner[k]; ++j) {
-                output[o * (size_t)p->out_inner + (size_t)(offset + j)] =
-                    (int8_t)gd_requant_one(&p->inputs[k], in[o * inner + (size_t)j]);
-            }
+            gd_requant_s8(&p->inputs[k], in + o * inner, output + o * (size_t)p->out_inner + (size_t)offset, p->inner[k]);
         }
         offset += p->inner[k];
     }
@@ -119,6 +116,10 @@ void gd_slice_rows_s8(const gd_slice_params_t *p, const gd_rows_t *r, const int8
         const int8_t *row = input + (size_t)y * (size_t)p->in_w * (size_t)p->in_c;
         for (x = 0; x < r->width; ++x) {
             const int8_t *px = row + (size_t)(p->x0 + x * p->x_step) * (size_t)p->in_c;
+            if (p->c_step == 1) {
+                gd_copy_s8(px + p->c0, output + out_at(r, y, x, 0), r->channels);
+                continue;
+            }
             for (c = 0; c < r->channels; ++c) {
                 output[out_at(r, y, x, c)] = px[p->c0 + c * p->c_step];
             }

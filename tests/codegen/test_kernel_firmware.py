@@ -106,6 +106,21 @@ def other_cases(rng):
         yield f"gemm{rows}x{k}x{n}", make_model([helper.make_node("Gemm", ["x", "w", "bb"], ["y"], transB=1)],
                                                 [("x", [rows, k])], ["y"], inits)
     yield "softmax", prescaled([helper.make_node("Softmax", ["x"], ["y"], axis=1)], [("x0", [1, 17, 3, 4])], 17, 4.0)
+    # the Helium kernels' tails (4 and 16 lanes): odd channel counts, and Gideon's 65 / 64
+    for c in (1, 3, 5, 65):
+        yield f"softmax{c}", prescaled([helper.make_node("Softmax", ["x"], ["y"], axis=1)], [("x0", [1, c, 2, 3])],
+                                       c, float(rng.uniform(0.5, 8.0)))
+    for c in (1, 3, 5, 17, 64):
+        eps = numpy_helper.from_array(np.array(1e-12, np.float32), "eps")
+        nodes = [helper.make_node("ReduceL2", ["x"], ["n"], axes=[1], keepdims=1),
+                 helper.make_node("Clip", ["n", "eps"], ["nc"]), helper.make_node("Div", ["x", "nc"], ["y"])]
+        model = prescaled(nodes, [("x0", [1, c, 2, 3])], c, float(rng.uniform(0.5, 8.0)), [eps])
+        model.opset_import[0].version = 13
+        yield f"l2norm{c}", model
+    for c, b, mode in ((1, 2, "DCR"), (3, 2, "CRD"), (5, 3, "DCR"), (1, 8, "DCR"), (17, 2, "DCR")):
+        yield f"d2s{c}b{b}{mode}", prescaled(
+            [helper.make_node("DepthToSpace", ["x"], ["y"], blocksize=b, mode=mode)], [("x0", [1, c * b * b, 3, 2])],
+            c * b * b, 2.0)
     yield "sigmoid", prescaled([helper.make_node("Sigmoid", ["x"], ["y"])], [("x0", [1, 3, 5, 6])], 3, 4.0)
     yield "resize", prescaled([helper.make_node("Resize", ["x", "", "sc"], ["y"], mode="linear")],
                               [("x0", [1, 3, 4, 5])], 3, 2.0,
