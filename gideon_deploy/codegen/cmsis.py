@@ -34,6 +34,10 @@ Kept on our kernels, and why:
   exp table and one division (intparams/): different integers.
 - everything else (concat, resize, table lookups, L2 norm, data movement): no CMSIS-NN
   function with our semantics (or none at all).
+- a convolution of a one-channel input (a grey-scale stem): CMSIS-NN's integers are ours, but
+  it runs it as a depthwise conv with a channel multiplier (``arm_depthwise_conv_s8``, 7.3
+  instructions per MAC on Gideon's stem); our kernel's Helium path (16 output channels per
+  pass) is several times faster (docs/firmware.md).
 
 Every CMSIS-NN call is wrapped in GD_CHECK_CMSIS (a status other than success stops the
 run); where a call needs scratch memory, the planner placed its step's ``<step>@scratch`` in the arena
@@ -102,6 +106,8 @@ def bind_conv(g: Graph, op: Op, p: ConvParams, namer: Namer) -> Call | None:
     kh, kw = p.weights.shape[2:] if p.weights.ndim == 4 else (1, 1)
     if max(c, h, w, oc, oh, ow) >= 1 << 16:
         return None   # CMSIS-NN keeps dimensions in uint16_t
+    if c == 1 and groups == 1:
+        return None   # one input channel: our Helium kernel (module docstring)
     depthwise = groups == c and p.weights.shape[1] == 1
     mult = oc // c if depthwise else 1
     window = (p.stride_h, p.pad_top)

@@ -92,6 +92,56 @@ static void conv1(const gd_conv_params_t *p, const window_t *win, int32_t oc, in
     out[oc] = finish(p, oc, acc);
 }
 
+#if GD_HELIUM
+/* gd_requantize of four accumulators with per-lane multipliers and shifts (see gd_requant_s8 for
+ * the negative fixup before the rounding shift), then the output offset and clamp. */
+static inline int32x4_t requant_channels(int32x4_t acc, int32x4_t m, int32x4_t shift, int32_t offset, int32x4_t lo,
+                                         int32x4_t hi)
+{
+    const int32x4_t zero = vdupq_n_s32(0);
+    int32x4_t v = vqrdmulhq_s32(vshlq_s32(acc, vmaxq_s32(shift, zero)), m);
+    v = vsubq_m_n_s32(v, v, 1, (mve_pred16_t)(vcmpltq_n_s32(v, 0) & vcmpltq_n_s32(shift, 0)));
+    v = vrshlq_s32(v, vminq_s32(shift, zero));
+    return vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi);
+}
+
+/* A convolution of a one-channel input (the stem of a grey-scale network), one output pixel:
+ * 16 output channels at a time in four int32 vectors, each real tap's input value broadcast
+ * onto the channels' weights (OHWI with one input channel: channel oc's tap t at
+ * weights[oc * taps + t], gathered with lane offsets 0, taps, 2 taps, 3 taps). */
+static void conv_c1_helium(const gd_conv_params_t *p, const window_t *win, int8_t *out)
+{
+    const int32_t taps = p->kernel_h * p->kernel_w, out_c = p->out_c, in_offset = p->input_offset;
+    const uint32x4_t lanes = vmulq_n_u32(vidupq_n_u32(0u, 1), (uint32_t)taps);
+    const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+    int32_t oc, ky, kx, k;
+    for (oc = 0; oc < out_c; oc += 16) {
+        mve_pred16_t pr[4];
+        int32x4_t acc[4];
+        for (k = 0; k < 4; ++k) {
+            const int32_t left = out_c - oc - 4 * k;
+            pr[k] = vctp32q((uint32_t)(left > 0 ? left : 0));
+            acc[k] = vldrwq_z_s32(p->bias + oc + 4 * k, pr[k]);
+        }
+        for (ky = win->ky0; ky < win->ky1; ++ky) {
+            for (kx = win->kx0; kx < win->kx1; ++kx) {
+                const int32_t v = (int32_t)*pixel(p, win, ky, kx) + in_offset;
+                const int8_t *w = p->weights + (size_t)oc * (size_t)taps + (size_t)(ky * p->kernel_w + kx);
+                for (k = 0; k < 4; ++k) {
+                    acc[k] = vmlaq_n_s32(acc[k], vldrbq_gather_offset_z_s32(w + 4 * k * taps, lanes, pr[k]), v);
+                }
+            }
+        }
+        for (k = 0; k < 4; ++k) {
+            const int32_t c = oc + 4 * k;
+            const int32x4_t y = requant_channels(acc[k], vldrwq_z_s32(p->output_multiplier + c, pr[k]),
+                                                 vldrwq_z_s32(p->output_shift + c, pr[k]), p->output_offset, lo, hi);
+            vstrbq_p_s32(out + c, y, pr[k]);
+        }
+    }
+}
+#endif
+
 void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output)
 {
     const int32_t cpg_in = p->in_c / p->groups, cpg_out = p->out_c / p->groups;
@@ -101,6 +151,12 @@ void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *
         for (ox = 0; ox < p->out_w; ++ox) {
             int8_t *out = output + ((size_t)(oy - band->row_begin) * (size_t)p->out_w + (size_t)ox) * (size_t)p->out_c;
             window_at(p, band, input, oy, ox, &win);
+#if GD_HELIUM
+            if (p->in_c == 1 && p->groups == 1) {
+                conv_c1_helium(p, &win, out);
+                continue;
+            }
+#endif
             for (g = 0; g < p->groups; ++g) {
                 const int32_t end = (g + 1) * cpg_out;
                 for (oc = g * cpg_out; oc + 4 <= end; oc += 4) {

@@ -130,9 +130,12 @@ int32_t gd_kp_detect(const gd_kp_params_t *p, const int8_t *heat, int32_t min_le
         slot[level] = (uint16_t)n;
         n += taken;
     }
+    /* second pass: only levels >= cut can be taken, so they are tested first (the NMS of the
+       others is not needed again) */
+    min_level = (cut > min_level) ? cut : min_level;
     for (y = 0; y < p->height; ++y) {
         for (x = 0; x < p->width; ++x) {
-            if (candidate(p, heat, x, y, min_level, &level) && level >= cut) {
+            if (candidate(p, heat, x, y, min_level, &level)) {
                 int32_t i;
                 if (level == cut) {
                     if (room == 0) {
@@ -167,21 +170,47 @@ static void axis_taps(int32_t coord, int32_t cell, int32_t size, int32_t *i0, in
     *w1 = f;
 }
 
-/* Channel c of the descriptor map (NHWC: [hc][wc][d]) at pixel (x, y) of the image. */
-static int32_t sample(const int8_t *desc, int32_t c, int32_t d, int32_t hc, int32_t wc, int32_t cell, int32_t zp,
-                      int32_t x, int32_t y)
+/* The bilinear sampling of one image pixel in the descriptor map (NHWC: [hc][wc][d]): the four
+ * taps' first channels and their weights, computed once per keypoint. */
+typedef struct {
+    const int8_t *tap[4];
+    int32_t weight[4];
+    int32_t cell, zp;
+} gd_kp_sampler_t;
+
+static void sampler_at(gd_kp_sampler_t *s, const int8_t *desc, int32_t d, int32_t hc, int32_t wc, int32_t cell,
+                       int32_t zp, int32_t x, int32_t y)
 {
-    const int8_t *plane = desc + c;
-    int32_t x0, x1, wx0, wx1, y0, y1, wy0, wy1, acc;
+    int32_t x0, x1, wx0, wx1, y0, y1, wy0, wy1;
+    s->cell = cell;
+    s->zp = zp;
     if (cell == 1) {
-        return (int32_t)plane[((size_t)y * (size_t)wc + (size_t)x) * (size_t)d] - zp;
+        s->tap[0] = desc + ((size_t)y * (size_t)wc + (size_t)x) * (size_t)d;
+        return;
     }
     axis_taps(x, cell, wc, &x0, &x1, &wx0, &wx1);
     axis_taps(y, cell, hc, &y0, &y1, &wy0, &wy1);
-    acc = wy0 * wx0 * ((int32_t)plane[((size_t)y0 * (size_t)wc + (size_t)x0) * (size_t)d] - zp);
-    acc += wy0 * wx1 * ((int32_t)plane[((size_t)y0 * (size_t)wc + (size_t)x1) * (size_t)d] - zp);
-    acc += wy1 * wx0 * ((int32_t)plane[((size_t)y1 * (size_t)wc + (size_t)x0) * (size_t)d] - zp);
-    acc += wy1 * wx1 * ((int32_t)plane[((size_t)y1 * (size_t)wc + (size_t)x1) * (size_t)d] - zp);
+    s->tap[0] = desc + ((size_t)y0 * (size_t)wc + (size_t)x0) * (size_t)d;
+    s->tap[1] = desc + ((size_t)y0 * (size_t)wc + (size_t)x1) * (size_t)d;
+    s->tap[2] = desc + ((size_t)y1 * (size_t)wc + (size_t)x0) * (size_t)d;
+    s->tap[3] = desc + ((size_t)y1 * (size_t)wc + (size_t)x1) * (size_t)d;
+    s->weight[0] = wy0 * wx0;
+    s->weight[1] = wy0 * wx1;
+    s->weight[2] = wy1 * wx0;
+    s->weight[3] = wy1 * wx1;
+}
+
+/* Channel c at the sampler's pixel. */
+static int32_t sample(const gd_kp_sampler_t *s, int32_t c)
+{
+    int32_t acc;
+    if (s->cell == 1) {
+        return (int32_t)s->tap[0][c] - s->zp;
+    }
+    acc = s->weight[0] * ((int32_t)s->tap[0][c] - s->zp);
+    acc += s->weight[1] * ((int32_t)s->tap[1][c] - s->zp);
+    acc += s->weight[2] * ((int32_t)s->tap[2][c] - s->zp);
+    acc += s->weight[3] * ((int32_t)s->tap[3][c] - s->zp);
     return acc;
 }
 
@@ -203,8 +232,10 @@ void gd_kp_describe(const int8_t *desc, int32_t d, int32_t hc, int32_t wc, int32
         uint64_t ss = 0;
         uint32_t norm, peak = 0;
         int32_t shift = 0;
+        gd_kp_sampler_t s;
+        sampler_at(&s, desc, d, hc, wc, cell, zp, kps[k].x, kps[k].y);
         for (c = 0; c < d; ++c) {
-            const int32_t a = sample(desc, c, d, hc, wc, cell, zp, kps[k].x, kps[k].y);
+            const int32_t a = sample(&s, c);
             const uint32_t mag = (uint32_t)((a < 0) ? -a : a);
             ss += (uint64_t)((int64_t)a * (int64_t)a);
             peak = (mag > peak) ? mag : peak;
@@ -219,7 +250,7 @@ void gd_kp_describe(const int8_t *desc, int32_t d, int32_t hc, int32_t wc, int32
         ss <<= 2 * shift;
         norm = (uint32_t)gd_isqrt_u64(ss);
         for (c = 0; c < d; ++c) {
-            const int32_t a = sample(desc, c, d, hc, wc, cell, zp, kps[k].x, kps[k].y) * ((int32_t)1 << shift);
+            const int32_t a = sample(&s, c) * ((int32_t)1 << shift);
             out[(size_t)k * (size_t)d + (size_t)c] = (norm == 0) ? (int16_t)0 : q15_ratio(a, norm);
         }
     }

@@ -15,58 +15,97 @@
 #include "gd_kernels.h"
 
 #if GD_HELIUM
+/* Every loop below runs whole vectors unpredicated and the tail (n % lanes) once with a
+ * predicate; the params are copied to locals first (an int8_t store may alias them, so the
+ * compiler would reload them in every iteration). */
+
+/* y for four lanes of exp values e: clamp(offset + rshift(SRDHM(e, m))). */
+static inline int32x4_t softmax_lanes(int32x4_t e, int32_t m, int32x4_t vsh, int32_t offset, int32x4_t lo, int32x4_t hi)
+{
+    return vminq_s32(vmaxq_s32(vaddq_n_s32(vrshlq_s32(vqrdmulhq_n_s32(e, m), vsh), offset), lo), hi);
+}
+
 static void softmax_helium(const gd_softmax_params_t *p, const int8_t *input, int8_t *output)
 {
-    const int32_t n = p->axis_size;
+    const int32_t n = p->axis_size, offset = p->output_offset;
+    const int32_t *table = p->exp_table;
+    const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
     int8x16_t vmax = vdupq_n_s8(-128);
     int32x4_t vm, vsh;
-    int32_t i, max, sum = 0, m, shift;
-    for (i = 0; i < n; i += 16) {
-        const mve_pred16_t pr = vctp8q((uint32_t)(n - i));
+    int32_t i, sum = 0, m, shift;
+    mve_pred16_t pr;
+    for (i = 0; i + 16 <= n; i += 16) {
+        vmax = vmaxq_s8(vmax, vld1q_s8(input + i));
+    }
+    if (i < n) {
+        pr = vctp8q((uint32_t)(n - i));
         vmax = vmaxq_m_s8(vmax, vmax, vldrbq_z_s8(input + i, pr), pr);
     }
-    max = vmaxvq_s8(-128, vmax);
-    vm = vdupq_n_s32(max);
-    for (i = 0; i < n; i += 4) {
-        const mve_pred16_t pr = vctp32q((uint32_t)(n - i));
-        const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_z_s32(input + i, pr)));
-        sum = vaddvaq_s32(sum, vldrwq_gather_shifted_offset_z_s32(p->exp_table, d, pr));
+    vm = vdupq_n_s32(vmaxvq_s8(-128, vmax));
+    for (i = 0; i + 4 <= n; i += 4) {
+        const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_s32(input + i)));
+        sum = vaddvaq_s32(sum, vldrwq_gather_shifted_offset_s32(table, d));
+    }
+    if (i < n) {
+        pr = vctp32q((uint32_t)(n - i));
+        {
+            const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_z_s32(input + i, pr)));
+            sum = vaddvaq_s32(sum, vldrwq_gather_shifted_offset_z_s32(table, d, pr));
+        }
     }
     gd_reciprocal((uint32_t)sum, p->inv_norm, p->recip_shift, &m, &shift);
     vsh = vdupq_n_s32(shift);
-    for (i = 0; i < n; i += 4) {
-        const mve_pred16_t pr = vctp32q((uint32_t)(n - i));
-        const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_z_s32(input + i, pr)));
-        int32x4_t q = vrshlq_s32(vqrdmulhq_n_s32(vldrwq_gather_shifted_offset_z_s32(p->exp_table, d, pr), m), vsh);
-        q = vaddq_n_s32(q, p->output_offset);
-        q = vminq_s32(vmaxq_s32(q, vdupq_n_s32(p->activation_min)), vdupq_n_s32(p->activation_max));
-        vstrbq_p_s32(output + i, q, pr);
+    for (i = 0; i + 4 <= n; i += 4) {
+        const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_s32(input + i)));
+        vstrbq_s32(output + i, softmax_lanes(vldrwq_gather_shifted_offset_s32(table, d), m, vsh, offset, lo, hi));
     }
+    if (i < n) {
+        pr = vctp32q((uint32_t)(n - i));
+        {
+            const uint32x4_t d = vreinterpretq_u32_s32(vsubq_s32(vm, vldrbq_z_s32(input + i, pr)));
+            vstrbq_p_s32(output + i, softmax_lanes(vldrwq_gather_shifted_offset_z_s32(table, d, pr), m, vsh, offset, lo, hi),
+                         pr);
+        }
+    }
+}
+
+/* y for four lanes of v = x + input_offset: clamp(offset + sign(v) rshift(SRDHM(|v| << left, m))). */
+static inline int32x4_t l2norm_lanes(int32x4_t v, int32x4_t vleft, int32_t m, int32x4_t vright, int32_t offset,
+                                     int32x4_t lo, int32x4_t hi)
+{
+    int32x4_t q = vrshlq_s32(vqrdmulhq_n_s32(vshlq_s32(vabsq_s32(v), vleft), m), vright);
+    q = vnegq_m_s32(q, q, vcmpltq_n_s32(v, 0));
+    return vminq_s32(vmaxq_s32(vaddq_n_s32(q, offset), lo), hi);
 }
 
 static void l2norm_helium(const gd_l2norm_params_t *p, uint32_t r, const int8_t *input, int8_t *output)
 {
-    const int32_t n = p->axis_size;
+    const int32_t n = p->axis_size, in_offset = p->input_offset, offset = p->output_offset;
+    const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
     int32x4_t vleft, vright;
     int32_t i, m, shift;
     gd_reciprocal(r, p->inv_norm, p->recip_shift, &m, &shift);
     vleft = vdupq_n_s32(shift > 0 ? shift : 0);
     vright = vdupq_n_s32(shift < 0 ? shift : 0);
-    for (i = 0; i < n; i += 4) {
+    for (i = 0; i + 4 <= n; i += 4) {
+        const int32x4_t v = vaddq_n_s32(vldrbq_s32(input + i), in_offset);
+        vstrbq_s32(output + i, l2norm_lanes(v, vleft, m, vright, offset, lo, hi));
+    }
+    if (i < n) {
         const mve_pred16_t pr = vctp32q((uint32_t)(n - i));
-        const int32x4_t v = vaddq_n_s32(vldrbq_z_s32(input + i, pr), p->input_offset);
-        int32x4_t q = vrshlq_s32(vqrdmulhq_n_s32(vshlq_s32(vabsq_s32(v), vleft), m), vright);
-        q = vnegq_m_s32(q, q, vcmpltq_n_s32(v, 0));
-        q = vaddq_n_s32(q, p->output_offset);
-        q = vminq_s32(vmaxq_s32(q, vdupq_n_s32(p->activation_min)), vdupq_n_s32(p->activation_max));
-        vstrbq_p_s32(output + i, q, pr);
+        const int32x4_t v = vaddq_n_s32(vldrbq_z_s32(input + i, pr), in_offset);
+        vstrbq_p_s32(output + i, l2norm_lanes(v, vleft, m, vright, offset, lo, hi), pr);
     }
 }
 
 static int32_t sum_squares_helium(const int8_t *input, int32_t n, int32_t offset)
 {
     int32_t i, ss = 0;
-    for (i = 0; i < n; i += 8) {
+    for (i = 0; i + 8 <= n; i += 8) {
+        const int16x8_t v = vaddq_n_s16(vldrbq_s16(input + i), (int16_t)offset);
+        ss = vmladavaq_s16(ss, v, v);
+    }
+    if (i < n) {
         const mve_pred16_t pr = vctp16q((uint32_t)(n - i));
         const int16x8_t v = vaddq_n_s16(vldrbq_z_s16(input + i, pr), (int16_t)offset);
         ss = vmladavaq_p_s16(ss, v, v, pr);

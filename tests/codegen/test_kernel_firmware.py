@@ -51,7 +51,9 @@ def conv_specs(rng, count: int):
              (1, 5, (3, 3), 2, "same", 1, 1), (17, 17, (3, 3), 2, "asym", 1, 1), (3, 5, (5, 5), 1, "top_left", 2, 1),
              (5, 5, (3, 3), 1, "same", 1, 5), (17, 17, (3, 3), 2, "bottom_right", 1, 17),
              (3, 6, (3, 3), 1, "same", 1, 3), (1, 5, (3, 3), 1, "same", 1, 1), (5, 5, (5, 5), 1, "asym", 2, 5),
-             (6, 9, (3, 3), 1, "same", 1, 3), (1, 3, (1, 3), 1, "none", 1, 1), (5, 5, (1, 1), 1, "none", 1, 5)]
+             (6, 9, (3, 3), 1, "same", 1, 3), (1, 3, (1, 3), 1, "none", 1, 1), (5, 5, (1, 1), 1, "none", 1, 5),
+             # one input channel (our Helium stem kernel, 16 output channels per pass, and its tails)
+             (1, 16, (3, 3), 2, "asym", 1, 1), (1, 17, (3, 3), 2, "same", 1, 1), (1, 35, (5, 5), 1, "bottom_right", 2, 1)]
     specs = list(fixed)
     while len(specs) < count:
         cin, cout = (int(v) for v in rng.choice([1, 3, 5, 17], 2))
@@ -136,7 +138,7 @@ def collect(seed: int = 0):
     """(name, qgraph, params, interpreter values) of every case, deterministic."""
     rng = np.random.default_rng(seed)
     cases = []
-    for name, model in list(conv_cases(rng, 40)) + list(other_cases(rng)):
+    for name, model in list(conv_cases(rng, 43)) + list(other_cases(rng)):
         qg, params = quantize_for_test(fold_model(load_proto(model)), seed=len(cases))
         feeds = {n: rng.integers(-128, 128, qg.tensor(n).shape, dtype=np.int8) for n in qg.inputs}
         cases.append((name, qg, params, run_int8(qg, params, feeds, outputs="all")))
