@@ -126,6 +126,20 @@ static inline uint64_t gd_isqrt_u64(uint64_t n)
     return root;
 }
 
+#if GD_HELIUM
+/* gd_requantize on four lanes: SRDHM(x << left, m) is vqrdmulh (round half up, as gd_srdhm);
+ * RoundingDivideByPOT rounds half away from zero and vrshl half up, so a negative value is
+ * decremented first where there is a right shift: (v - 1 + 2^(e-1)) >> e is exactly the rounding
+ * half away from zero of v / 2^e for v < 0. vleft = max(shift, 0) (+ any headroom shift),
+ * vneg_right = min(shift, 0), fix = 0xFFFF when shift < 0 (else 0). */
+static inline int32x4_t gd_requantize_x4(int32x4_t x, int32x4_t vleft, int32_t m, int32x4_t vneg_right, mve_pred16_t fix)
+{
+    int32x4_t v = vqrdmulhq_n_s32(vshlq_s32(x, vleft), m);
+    v = vsubq_m_n_s32(v, v, 1, (mve_pred16_t)(vcmpltq_n_s32(v, 0) & fix));
+    return vrshlq_s32(v, vneg_right);
+}
+#endif
+
 /* Number of significant bits of x (0 for 0). */
 static inline int32_t gd_bit_length_u32(uint32_t x)
 {

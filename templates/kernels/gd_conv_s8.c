@@ -109,35 +109,62 @@ static inline int32x4_t requant_channels(int32x4_t acc, int32x4_t m, int32x4_t s
  * 16 output channels at a time in four int32 vectors, each real tap's input value broadcast
  * onto the channels' weights (OHWI with one input channel: channel oc's tap t at
  * weights[oc * taps + t], gathered with lane offsets 0, taps, 2 taps, 3 taps). */
-static void conv_c1_helium(const gd_conv_params_t *p, const window_t *win, int8_t *out)
+/* Output channels [oc, oc + 16) of one pixel; `full` (a constant at each call, so the compiler
+ * makes two copies) when all 16 exist: then the gathers need no predicate. */
+static inline void conv_c1_block(const gd_conv_params_t *p, const window_t *win, int32_t oc, int8_t *out,
+                                 const int full)
 {
-    const int32_t taps = p->kernel_h * p->kernel_w, out_c = p->out_c, in_offset = p->input_offset;
+    const int32_t taps = p->kernel_h * p->kernel_w, in_offset = p->input_offset, step = p->dilation_w;
+    const size_t block = (size_t)(4 * taps);
     const uint32x4_t lanes = vmulq_n_u32(vidupq_n_u32(0u, 1), (uint32_t)taps);
     const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
-    int32_t oc, ky, kx, k;
-    for (oc = 0; oc < out_c; oc += 16) {
-        mve_pred16_t pr[4];
-        int32x4_t acc[4];
-        for (k = 0; k < 4; ++k) {
-            const int32_t left = out_c - oc - 4 * k;
-            pr[k] = vctp32q((uint32_t)(left > 0 ? left : 0));
-            acc[k] = vldrwq_z_s32(p->bias + oc + 4 * k, pr[k]);
-        }
-        for (ky = win->ky0; ky < win->ky1; ++ky) {
-            for (kx = win->kx0; kx < win->kx1; ++kx) {
-                const int32_t v = (int32_t)*pixel(p, win, ky, kx) + in_offset;
-                const int8_t *w = p->weights + (size_t)oc * (size_t)taps + (size_t)(ky * p->kernel_w + kx);
-                for (k = 0; k < 4; ++k) {
-                    acc[k] = vmlaq_n_s32(acc[k], vldrbq_gather_offset_z_s32(w + 4 * k * taps, lanes, pr[k]), v);
-                }
+    const int32_t *bias = p->bias + oc, *mult = p->output_multiplier + oc, *shift = p->output_shift + oc;
+    const int32_t left = p->out_c - oc;
+    /* four vectors of four channels, explicit (an array of vectors would live on the stack) */
+    const mve_pred16_t p0 = vctp32q((uint32_t)left), p1 = vctp32q((uint32_t)(left > 4 ? left - 4 : 0));
+    const mve_pred16_t p2 = vctp32q((uint32_t)(left > 8 ? left - 8 : 0));
+    const mve_pred16_t p3 = vctp32q((uint32_t)(left > 12 ? left - 12 : 0));
+    int32x4_t a0 = vldrwq_z_s32(bias, p0), a1 = vldrwq_z_s32(bias + 4, p1);
+    int32x4_t a2 = vldrwq_z_s32(bias + 8, p2), a3 = vldrwq_z_s32(bias + 12, p3);
+    int32_t ky, kx;
+    for (ky = win->ky0; ky < win->ky1; ++ky) {
+        const int8_t *x = pixel(p, win, ky, win->kx0);
+        const int8_t *w = p->weights + (size_t)oc * (size_t)taps + (size_t)(ky * p->kernel_w + win->kx0);
+        for (kx = win->kx0; kx < win->kx1; ++kx) {
+            const int32_t v = (int32_t)*x + in_offset;
+            if (full) {
+                a0 = vmlaq_n_s32(a0, vldrbq_gather_offset_s32(w, lanes), v);
+                a1 = vmlaq_n_s32(a1, vldrbq_gather_offset_s32(w + block, lanes), v);
+                a2 = vmlaq_n_s32(a2, vldrbq_gather_offset_s32(w + 2 * block, lanes), v);
+                a3 = vmlaq_n_s32(a3, vldrbq_gather_offset_s32(w + 3 * block, lanes), v);
+            } else {
+                a0 = vmlaq_n_s32(a0, vldrbq_gather_offset_z_s32(w, lanes, p0), v);
+                a1 = vmlaq_n_s32(a1, vldrbq_gather_offset_z_s32(w + block, lanes, p1), v);
+                a2 = vmlaq_n_s32(a2, vldrbq_gather_offset_z_s32(w + 2 * block, lanes, p2), v);
+                a3 = vmlaq_n_s32(a3, vldrbq_gather_offset_z_s32(w + 3 * block, lanes, p3), v);
             }
+            x += step;   /* one input channel: the next tap's pixel */
+            w += 1;
         }
-        for (k = 0; k < 4; ++k) {
-            const int32_t c = oc + 4 * k;
-            const int32x4_t y = requant_channels(acc[k], vldrwq_z_s32(p->output_multiplier + c, pr[k]),
-                                                 vldrwq_z_s32(p->output_shift + c, pr[k]), p->output_offset, lo, hi);
-            vstrbq_p_s32(out + c, y, pr[k]);
-        }
+    }
+    vstrbq_p_s32(out + oc, requant_channels(a0, vldrwq_z_s32(mult, p0), vldrwq_z_s32(shift, p0), p->output_offset,
+                                            lo, hi), p0);
+    vstrbq_p_s32(out + oc + 4, requant_channels(a1, vldrwq_z_s32(mult + 4, p1), vldrwq_z_s32(shift + 4, p1),
+                                                p->output_offset, lo, hi), p1);
+    vstrbq_p_s32(out + oc + 8, requant_channels(a2, vldrwq_z_s32(mult + 8, p2), vldrwq_z_s32(shift + 8, p2),
+                                                p->output_offset, lo, hi), p2);
+    vstrbq_p_s32(out + oc + 12, requant_channels(a3, vldrwq_z_s32(mult + 12, p3), vldrwq_z_s32(shift + 12, p3),
+                                                 p->output_offset, lo, hi), p3);
+}
+
+static void conv_c1_helium(const gd_conv_params_t *p, const window_t *win, int8_t *out)
+{
+    int32_t oc;
+    for (oc = 0; oc + 16 <= p->out_c; oc += 16) {
+        conv_c1_block(p, win, oc, out, 1);
+    }
+    if (oc < p->out_c) {
+        conv_c1_block(p, win, oc, out, 0);
     }
 }
 #endif

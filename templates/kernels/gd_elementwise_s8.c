@@ -16,24 +16,90 @@ static size_t offset_of(const int32_t *strides, int32_t a, int32_t b, int32_t c,
     return (size_t)(a * strides[0] + b * strides[1] + c * strides[2] + d * strides[3]);
 }
 
+#if GD_HELIUM
+typedef struct {
+    int32x4_t left, right;  /* max(shift, 0) (+ headroom), min(shift, 0) */
+    int32_t m;
+    mve_pred16_t fix;
+} requant_x4_t;
+
+static requant_x4_t requant_x4(int32_t headroom, int32_t m, int32_t shift)
+{
+    requant_x4_t r;
+    r.left = vdupq_n_s32(headroom + (shift > 0 ? shift : 0));
+    r.right = vdupq_n_s32(shift < 0 ? shift : 0);
+    r.m = m;
+    r.fix = (shift < 0) ? 0xFFFFu : 0u;
+    return r;
+}
+
+static inline int32x4_t add_lanes(int32x4_t v1, int32x4_t v2, const requant_x4_t *r1, const requant_x4_t *r2,
+                                  const requant_x4_t *ro, int32_t subtract, int32_t offset, int32x4_t lo, int32x4_t hi)
+{
+    const int32x4_t a1 = gd_requantize_x4(v1, r1->left, r1->m, r1->right, r1->fix);
+    const int32x4_t a2 = gd_requantize_x4(v2, r2->left, r2->m, r2->right, r2->fix);
+    const int32x4_t y = gd_requantize_x4(subtract ? vsubq_s32(a1, a2) : vaddq_s32(a1, a2), ro->left, ro->m, ro->right,
+                                         ro->fix);
+    return vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi);
+}
+#endif
+
+/* count elements of two operands of the output's shape (no broadcasting), contiguous. */
+void gd_add_flat_s8(const gd_add_params_t *p, const int8_t *x1, const int8_t *x2, int8_t *output, int32_t count)
+{
+    int32_t i = 0;
+#if GD_HELIUM
+    const requant_x4_t r1 = requant_x4(p->left_shift, p->input1_multiplier, p->input1_shift);
+    const requant_x4_t r2 = requant_x4(p->left_shift, p->input2_multiplier, p->input2_shift);
+    const requant_x4_t ro = requant_x4(0, p->output_multiplier, p->output_shift);
+    const int32_t o1 = p->input1_offset, o2 = p->input2_offset, offset = p->output_offset, subtract = p->subtract;
+    const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+    for (; i + 4 <= count; i += 4) {
+        const int32x4_t v1 = vaddq_n_s32(vldrbq_s32(x1 + i), o1), v2 = vaddq_n_s32(vldrbq_s32(x2 + i), o2);
+        vstrbq_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, subtract, offset, lo, hi));
+    }
+    if (i < count) {
+        const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
+        const int32x4_t v1 = vaddq_n_s32(vldrbq_z_s32(x1 + i, pr), o1), v2 = vaddq_n_s32(vldrbq_z_s32(x2 + i, pr), o2);
+        vstrbq_p_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, subtract, offset, lo, hi), pr);
+    }
+#else
+    for (; i < count; ++i) {
+        output[i] = gd_add_one(p, x1[i], x2[i]);
+    }
+#endif
+}
+
+/* The strides of an operand that is the output's shape, stored contiguously (dimensions of size
+ * 1 may have any stride). */
+static int dense(const int32_t *shape, const int32_t *strides)
+{
+    int32_t k, step = 1;
+    for (k = 3; k >= 0; --k) {
+        if (shape[k] != 1 && strides[k] != step) {
+            return 0;
+        }
+        step *= shape[k];
+    }
+    return 1;
+}
+
 void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output)
 {
     const int8_t *x1 = (p->input1_const != NULL) ? p->input1_const : input1;
     const int8_t *x2 = (p->input2_const != NULL) ? p->input2_const : input2;
-    const int32_t scale = (int32_t)1 << p->left_shift;
     int32_t a, b, c, d;
     size_t o = 0;
+    if (dense(p->out_shape, p->input1_strides) && dense(p->out_shape, p->input2_strides)) {
+        gd_add_flat_s8(p, x1, x2, output, p->out_shape[0] * p->out_shape[1] * p->out_shape[2] * p->out_shape[3]);
+        return;
+    }
     for (a = 0; a < p->out_shape[0]; ++a) {
         for (b = 0; b < p->out_shape[1]; ++b) {
             for (c = 0; c < p->out_shape[2]; ++c) {
                 for (d = 0; d < p->out_shape[3]; ++d) {
-                    const int32_t v1 = ((int32_t)x1[offset_of(p->input1_strides, a, b, c, d)] + p->input1_offset) * scale;
-                    const int32_t v2 = ((int32_t)x2[offset_of(p->input2_strides, a, b, c, d)] + p->input2_offset) * scale;
-                    const int32_t a1 = gd_requantize(v1, p->input1_multiplier, p->input1_shift);
-                    const int32_t a2 = gd_requantize(v2, p->input2_multiplier, p->input2_shift);
-                    const int32_t raw = p->subtract ? (a1 - a2) : (a1 + a2);
-                    const int32_t y = gd_requantize(raw, p->output_multiplier, p->output_shift) + p->output_offset;
-                    output[o++] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+                    output[o++] = gd_add_one(p, x1[offset_of(p->input1_strides, a, b, c, d)],
+                                          x2[offset_of(p->input2_strides, a, b, c, d)]);
                 }
             }
         }

@@ -83,6 +83,16 @@ typedef struct {
     const int8_t *input1_const, *input2_const;
 } gd_mul_params_t;
 
+/* One Add/Sub element. */
+static inline int8_t gd_add_one(const gd_add_params_t *p, int32_t x1, int32_t x2)
+{
+    const int32_t a1 = gd_requantize(gd_shl(x1 + p->input1_offset, p->left_shift), p->input1_multiplier, p->input1_shift);
+    const int32_t a2 = gd_requantize(gd_shl(x2 + p->input2_offset, p->left_shift), p->input2_multiplier, p->input2_shift);
+    const int32_t raw = p->subtract ? (a1 - a2) : (a1 + a2);
+    const int32_t y = gd_requantize(raw, p->output_multiplier, p->output_shift) + p->output_offset;
+    return (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+}
+
 /* MinMaxParams: both operands requantized to the output grid, then max (is_max) or min. */
 typedef struct {
     int32_t out_shape[4], input1_strides[4], input2_strides[4];
@@ -185,6 +195,7 @@ typedef struct {
 void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_fully_connected_s8(const gd_conv_params_t *p, const int8_t *input, int8_t *output);
 void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_add_flat_s8(const gd_add_params_t *p, const int8_t *x1, const int8_t *x2, int8_t *output, int32_t count);
 void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_minmax_s8(const gd_minmax_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8_t *output);

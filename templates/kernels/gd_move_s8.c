@@ -11,6 +11,9 @@ void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count)
 {
 #if GD_HELIUM
     int32_t i;
+    if (input == output) {
+        return;
+    }
     for (i = 0; i + 16 <= count; i += 16) {   /* short runs (a pixel's channels): no call */
         vst1q_s8(output + i, vld1q_s8(input + i));
     }
@@ -25,18 +28,6 @@ void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count)
 #endif
 }
 
-#if GD_HELIUM
-/* gd_requantize on four lanes (x already offset), then the output offset and clamp. */
-static inline int32x4_t requant_lanes(int32x4_t x, int32x4_t vleft, int32_t m, int32_t right, int32x4_t vright,
-                                      int32_t offset, int32x4_t lo, int32x4_t hi)
-{
-    int32x4_t v = vqrdmulhq_n_s32(vshlq_s32(x, vleft), m);
-    if (right > 0) {
-        v = vrshlq_s32(vsubq_m_n_s32(v, v, 1, vcmpltq_n_s32(v, 0)), vright);
-    }
-    return vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi);
-}
-#endif
 
 /* y = clamp(requantize((x + input_offset) << left_shift, multiplier, shift) + output_offset); a copy when
  * identity (or p NULL). Works in place (input == output). The Helium path: vqrdmulh is the SRDHM of
@@ -51,19 +42,19 @@ void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *ou
     }
 #if GD_HELIUM
     {
-        const int32_t left = p->left_shift + (p->shift > 0 ? p->shift : 0);
-        const int32_t right = (p->shift > 0) ? 0 : -p->shift;
         const int32_t in_offset = p->input_offset, m = p->multiplier, offset = p->output_offset;
-        const int32x4_t vleft = vdupq_n_s32(left), vright = vdupq_n_s32(-right);
+        const int32x4_t vleft = vdupq_n_s32(p->left_shift + (p->shift > 0 ? p->shift : 0));
+        const int32x4_t vright = vdupq_n_s32(p->shift < 0 ? p->shift : 0);
+        const mve_pred16_t fix = (p->shift < 0) ? 0xFFFFu : 0u;
         const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
         for (i = 0; i + 4 <= count; i += 4) {
-            const int32x4_t v = vaddq_n_s32(vldrbq_s32(input + i), in_offset);
-            vstrbq_s32(output + i, requant_lanes(v, vleft, m, right, vright, offset, lo, hi));
+            const int32x4_t v = gd_requantize_x4(vaddq_n_s32(vldrbq_s32(input + i), in_offset), vleft, m, vright, fix);
+            vstrbq_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi));
         }
         if (i < count) {
             const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
-            const int32x4_t v = vaddq_n_s32(vldrbq_z_s32(input + i, pr), in_offset);
-            vstrbq_p_s32(output + i, requant_lanes(v, vleft, m, right, vright, offset, lo, hi), pr);
+            const int32x4_t v = gd_requantize_x4(vaddq_n_s32(vldrbq_z_s32(input + i, pr), in_offset), vleft, m, vright, fix);
+            vstrbq_p_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi), pr);
         }
     }
 #else

@@ -26,6 +26,21 @@ void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
             int8_t *out = output + ((size_t)(oy - band->row_begin) * (size_t)p->out_w + (size_t)ox) * (size_t)p->channels;
             int32_t kx0, kx1;
             gd_window_taps(ox, p->stride_w, p->pad_left, p->dilation_w, p->in_w, p->kernel_w, &kx0, &kx1);
+#if GD_HELIUM
+            for (c = 0; c < p->channels; c += 16) {   /* 16 channels per vector, a predicated tail */
+                const mve_pred16_t pr = vctp8q((uint32_t)(p->channels - c));
+                int8x16_t m = vdupq_n_s8(-128);
+                for (ky = ky0; ky < ky1; ++ky) {
+                    const int32_t iy = oy * p->stride_h - p->pad_top + ky * p->dilation_h;
+                    for (kx = kx0; kx < kx1; ++kx) {
+                        const int32_t ix = ox * p->stride_w - p->pad_left + kx * p->dilation_w;
+                        m = vmaxq_s8(m, vldrbq_z_s8(input + (size_t)(iy - band->in_row0) * in_row +
+                                                    (size_t)ix * (size_t)p->channels + (size_t)c, pr));
+                    }
+                }
+                vstrbq_p_s8(out + c, m, pr);
+            }
+#else
             for (c = 0; c < p->channels; ++c) {
                 out[c] = -128;
             }
@@ -39,9 +54,8 @@ void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
                     }
                 }
             }
-            for (c = 0; c < p->channels; ++c) {
-                out[c] = (int8_t)gd_requant_one(p->requant, out[c]);
-            }
+#endif
+            gd_requant_s8(p->requant, out, out, p->channels);   /* in place; nothing when NULL or identity */
         }
     }
 }

@@ -23,17 +23,17 @@ void gd_add_rows_s8(const gd_add_params_t *p, const gd_rows_t *r, const int8_t *
 {
     const int8_t *x1 = (p->input1_const != NULL) ? p->input1_const + (size_t)r->row_begin * (size_t)p->input1_strides[1] : input1;
     const int8_t *x2 = (p->input2_const != NULL) ? p->input2_const + (size_t)r->row_begin * (size_t)p->input2_strides[1] : input2;
+    const int32_t *s1 = p->input1_strides, *s2 = p->input2_strides, pixel_row = r->width * r->channels;
     int32_t y, x, c;
+    if (s1[3] == 1 && s2[3] == 1 && s1[2] == r->channels && s2[2] == r->channels && s1[1] == pixel_row &&
+        s2[1] == pixel_row) {   /* both operands whole rows of the output's shape: one run */
+        gd_add_flat_s8(p, x1, x2, output, (r->row_end - r->row_begin) * pixel_row);
+        return;
+    }
     for (y = 0; y < r->row_end - r->row_begin; ++y) {
         for (x = 0; x < r->width; ++x) {
             for (c = 0; c < r->channels; ++c) {
-                const int32_t v1 = gd_shl((int32_t)x1[operand_at(p->input1_strides, y, x, c)] + p->input1_offset, p->left_shift);
-                const int32_t v2 = gd_shl((int32_t)x2[operand_at(p->input2_strides, y, x, c)] + p->input2_offset, p->left_shift);
-                const int32_t a1 = gd_requantize(v1, p->input1_multiplier, p->input1_shift);
-                const int32_t a2 = gd_requantize(v2, p->input2_multiplier, p->input2_shift);
-                const int32_t raw = p->subtract ? (a1 - a2) : (a1 + a2);
-                const int32_t v = gd_requantize(raw, p->output_multiplier, p->output_shift) + p->output_offset;
-                output[out_at(r, y, x, c)] = (int8_t)gd_clamp(v, p->activation_min, p->activation_max);
+                output[out_at(r, y, x, c)] = gd_add_one(p, x1[operand_at(s1, y, x, c)], x2[operand_at(s2, y, x, c)]);
             }
         }
     }

@@ -98,6 +98,12 @@ def other_cases(rng):
                 attrs["count_include_pad"] = int(rng.integers(0, 2))
             yield f"{kind}{k}s{stride}c{c}", prescaled([helper.make_node(kind, ["x"], ["y"], **attrs)],
                                                        [("x0", [1, c, 7, 9])], c, 2.0)
+    for c in (1, 33):   # the Helium max pool's 16-lane tail
+        yield f"MaxPool3s1c{c}", prescaled([helper.make_node("MaxPool", ["x"], ["y"], kernel_shape=[3, 3], strides=[1, 1],
+                                                             pads=[1, 1, 1, 1])], [("x0", [1, c, 5, 6])], c, 2.0)
+    for kind, c in (("Add", 1), ("Add", 3), ("Add", 17), ("Sub", 3)):   # the Helium add's 4-lane tail
+        nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
+        yield f"{kind}c{c}", prescaled(nodes, [("x0", [1, c, 3, 5]), ("b", [1, c, 3, 5])], c, 3.0)
     for kind in ("Add", "Sub", "Mul", "Max"):
         for other in ((1, 5, 4, 6), (1, 1, 4, 6), (1, 5, 1, 1)):
             nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
