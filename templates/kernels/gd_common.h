@@ -127,16 +127,33 @@ static inline uint64_t gd_isqrt_u64(uint64_t n)
 }
 
 #if GD_HELIUM
-/* gd_requantize on four lanes: SRDHM(x << left, m) is vqrdmulh (round half up, as gd_srdhm);
- * RoundingDivideByPOT rounds half away from zero and vrshl half up, so a negative value is
- * decremented first where there is a right shift: (v - 1 + 2^(e-1)) >> e is exactly the rounding
- * half away from zero of v / 2^e for v < 0. vleft = max(shift, 0) (+ any headroom shift),
- * vneg_right = min(shift, 0), fix = 0xFFFF when shift < 0 (else 0). */
-static inline int32x4_t gd_requantize_x4(int32x4_t x, int32x4_t vleft, int32_t m, int32x4_t vneg_right, mve_pred16_t fix)
+/* gd_requantize on four lanes whose left shift the caller applied (x = acc * 2^max(shift, 0)):
+ * SRDHM(x, m) is vqrdmulh (round half up, as gd_srdhm); RoundingDivideByPOT rounds half away
+ * from zero and vrshl half up, so a negative value is decremented first where there is a right
+ * shift: (v - 1 + 2^(e-1)) >> e is exactly the rounding half away from zero of v / 2^e for v < 0
+ * (v > INT32_MIN: |m| < 2^31). vneg_right = min(shift, 0) per lane, fix = all ones in the lanes
+ * with shift < 0 (else 0): the decrement is (v >> 31) & fix, no predicate. */
+static inline int32x4_t gd_requantize_x4(int32x4_t x, int32x4_t m, int32x4_t vneg_right, int32x4_t fix)
 {
-    int32x4_t v = vqrdmulhq_n_s32(vshlq_s32(x, vleft), m);
-    v = vsubq_m_n_s32(v, v, 1, (mve_pred16_t)(vcmpltq_n_s32(v, 0) & fix));
+    int32x4_t v = vqrdmulhq_s32(x, m);
+    v = vaddq_s32(v, vandq_s32(vshrq_n_s32(v, 31), fix));
     return vrshlq_s32(v, vneg_right);
+}
+
+/* The lane constants of one (multiplier, shift) for gd_requantize_x4. */
+typedef struct {
+    int32x4_t m, right, fix;
+    int32_t scale;  /* 2^max(shift, 0), times the caller's headroom shift */
+} gd_requant_x4_t;
+
+static inline gd_requant_x4_t gd_requant_x4(int32_t headroom, int32_t m, int32_t shift)
+{
+    gd_requant_x4_t r;
+    r.m = vdupq_n_s32(m);
+    r.right = vdupq_n_s32(shift < 0 ? shift : 0);
+    r.fix = vdupq_n_s32(shift < 0 ? -1 : 0);
+    r.scale = (int32_t)1 << (headroom + (shift > 0 ? shift : 0));
+    return r;
 }
 #endif
 

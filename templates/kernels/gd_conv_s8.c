@@ -93,15 +93,14 @@ static void conv1(const gd_conv_params_t *p, const window_t *win, int32_t oc, in
 }
 
 #if GD_HELIUM
-/* gd_requantize of four accumulators with per-lane multipliers and shifts (see gd_requant_s8 for
- * the negative fixup before the rounding shift), then the output offset and clamp. */
+/* gd_requantize of four accumulators with per-lane multipliers and shifts (gd_requantize_x4),
+ * then the output offset and clamp. */
 static inline int32x4_t requant_channels(int32x4_t acc, int32x4_t m, int32x4_t shift, int32_t offset, int32x4_t lo,
                                          int32x4_t hi)
 {
     const int32x4_t zero = vdupq_n_s32(0);
-    int32x4_t v = vqrdmulhq_s32(vshlq_s32(acc, vmaxq_s32(shift, zero)), m);
-    v = vsubq_m_n_s32(v, v, 1, (mve_pred16_t)(vcmpltq_n_s32(v, 0) & vcmpltq_n_s32(shift, 0)));
-    v = vrshlq_s32(v, vminq_s32(shift, zero));
+    const int32x4_t v = gd_requantize_x4(vshlq_s32(acc, vmaxq_s32(shift, zero)), m, vminq_s32(shift, zero),
+                                         vshrq_n_s32(shift, 31));
     return vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi);
 }
 

@@ -17,29 +17,12 @@ static size_t offset_of(const int32_t *strides, int32_t a, int32_t b, int32_t c,
 }
 
 #if GD_HELIUM
-typedef struct {
-    int32x4_t left, right;  /* max(shift, 0) (+ headroom), min(shift, 0) */
-    int32_t m;
-    mve_pred16_t fix;
-} requant_x4_t;
-
-static requant_x4_t requant_x4(int32_t headroom, int32_t m, int32_t shift)
+static inline int32x4_t add_lanes(int32x4_t v1, int32x4_t v2, const gd_requant_x4_t *r1, const gd_requant_x4_t *r2,
+                                  const gd_requant_x4_t *ro, int32_t subtract, int32_t offset, int32x4_t lo, int32x4_t hi)
 {
-    requant_x4_t r;
-    r.left = vdupq_n_s32(headroom + (shift > 0 ? shift : 0));
-    r.right = vdupq_n_s32(shift < 0 ? shift : 0);
-    r.m = m;
-    r.fix = (shift < 0) ? 0xFFFFu : 0u;
-    return r;
-}
-
-static inline int32x4_t add_lanes(int32x4_t v1, int32x4_t v2, const requant_x4_t *r1, const requant_x4_t *r2,
-                                  const requant_x4_t *ro, int32_t subtract, int32_t offset, int32x4_t lo, int32x4_t hi)
-{
-    const int32x4_t a1 = gd_requantize_x4(v1, r1->left, r1->m, r1->right, r1->fix);
-    const int32x4_t a2 = gd_requantize_x4(v2, r2->left, r2->m, r2->right, r2->fix);
-    const int32x4_t y = gd_requantize_x4(subtract ? vsubq_s32(a1, a2) : vaddq_s32(a1, a2), ro->left, ro->m, ro->right,
-                                         ro->fix);
+    const int32x4_t a1 = gd_requantize_x4(v1, r1->m, r1->right, r1->fix);
+    const int32x4_t a2 = gd_requantize_x4(v2, r2->m, r2->right, r2->fix);
+    const int32x4_t y = gd_requantize_x4(subtract ? vsubq_s32(a1, a2) : vaddq_s32(a1, a2), ro->m, ro->right, ro->fix);
     return vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi);
 }
 #endif
@@ -49,18 +32,29 @@ void gd_add_flat_s8(const gd_add_params_t *p, const int8_t *x1, const int8_t *x2
 {
     int32_t i = 0;
 #if GD_HELIUM
-    const requant_x4_t r1 = requant_x4(p->left_shift, p->input1_multiplier, p->input1_shift);
-    const requant_x4_t r2 = requant_x4(p->left_shift, p->input2_multiplier, p->input2_shift);
-    const requant_x4_t ro = requant_x4(0, p->output_multiplier, p->output_shift);
-    const int32_t o1 = p->input1_offset, o2 = p->input2_offset, offset = p->output_offset, subtract = p->subtract;
+    /* (x + offset) << left_shift as one multiply-add onto the constant offset << left_shift; the
+       output requantize has no left shift (Python keeps output_shift <= 0 for Add) */
+    const gd_requant_x4_t r1 = gd_requant_x4(p->left_shift, p->input1_multiplier, p->input1_shift);
+    const gd_requant_x4_t r2 = gd_requant_x4(p->left_shift, p->input2_multiplier, p->input2_shift);
+    const gd_requant_x4_t ro = gd_requant_x4(0, p->output_multiplier, p->output_shift);
+    const int32x4_t b1 = vdupq_n_s32(p->input1_offset * r1.scale), b2 = vdupq_n_s32(p->input2_offset * r2.scale);
+    const int32_t offset = p->output_offset, subtract = p->subtract;
     const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+    if (ro.scale != 1) {   /* an output left shift: the scalar code */
+        for (; i < count; ++i) {
+            output[i] = gd_add_one(p, x1[i], x2[i]);
+        }
+        return;
+    }
     for (; i + 4 <= count; i += 4) {
-        const int32x4_t v1 = vaddq_n_s32(vldrbq_s32(x1 + i), o1), v2 = vaddq_n_s32(vldrbq_s32(x2 + i), o2);
+        const int32x4_t v1 = vmlaq_n_s32(b1, vldrbq_s32(x1 + i), r1.scale);
+        const int32x4_t v2 = vmlaq_n_s32(b2, vldrbq_s32(x2 + i), r2.scale);
         vstrbq_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, subtract, offset, lo, hi));
     }
     if (i < count) {
         const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
-        const int32x4_t v1 = vaddq_n_s32(vldrbq_z_s32(x1 + i, pr), o1), v2 = vaddq_n_s32(vldrbq_z_s32(x2 + i, pr), o2);
+        const int32x4_t v1 = vmlaq_n_s32(b1, vldrbq_z_s32(x1 + i, pr), r1.scale);
+        const int32x4_t v2 = vmlaq_n_s32(b2, vldrbq_z_s32(x2 + i, pr), r2.scale);
         vstrbq_p_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, subtract, offset, lo, hi), pr);
     }
 #else

@@ -42,18 +42,19 @@ void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *ou
     }
 #if GD_HELIUM
     {
-        const int32_t in_offset = p->input_offset, m = p->multiplier, offset = p->output_offset;
-        const int32x4_t vleft = vdupq_n_s32(p->left_shift + (p->shift > 0 ? p->shift : 0));
-        const int32x4_t vright = vdupq_n_s32(p->shift < 0 ? p->shift : 0);
-        const mve_pred16_t fix = (p->shift < 0) ? 0xFFFFu : 0u;
+        /* (x + input_offset) * scale as one multiply-add onto the constant input_offset * scale */
+        const gd_requant_x4_t r = gd_requant_x4(p->left_shift, p->multiplier, p->shift);
+        const int32x4_t base = vdupq_n_s32(p->input_offset * r.scale);
+        const int32_t offset = p->output_offset;
         const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
         for (i = 0; i + 4 <= count; i += 4) {
-            const int32x4_t v = gd_requantize_x4(vaddq_n_s32(vldrbq_s32(input + i), in_offset), vleft, m, vright, fix);
+            const int32x4_t v = gd_requantize_x4(vmlaq_n_s32(base, vldrbq_s32(input + i), r.scale), r.m, r.right, r.fix);
             vstrbq_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi));
         }
         if (i < count) {
             const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
-            const int32x4_t v = gd_requantize_x4(vaddq_n_s32(vldrbq_z_s32(input + i, pr), in_offset), vleft, m, vright, fix);
+            const int32x4_t v = gd_requantize_x4(vmlaq_n_s32(base, vldrbq_z_s32(input + i, pr), r.scale), r.m, r.right,
+                                                 r.fix);
             vstrbq_p_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi), pr);
         }
     }
@@ -124,23 +125,27 @@ void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *outp
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output)
 {
     const int32_t b = p->blocksize;
-    const int32_t out_w = p->in_w * b, in_c = p->out_c * b * b;
+    const int32_t out_w = p->in_w * b, in_c = p->out_c * b * b, run = b * p->out_c;
     int32_t c, y, x;
     for (y = band->row_begin; y < band->row_end; ++y) {
         const int8_t *row = input + (size_t)(y / b - band->in_row0) * (size_t)p->in_w * (size_t)in_c;
         const int32_t by = y % b;
+        int8_t *out_row = output + (size_t)(y - band->row_begin) * (size_t)out_w * (size_t)p->out_c;
+        if (!p->crd || p->out_c == 1) {
+            /* DCR (or one channel): input pixel xi gives the b output pixels b xi .. b xi + b - 1 of this
+               row as one run of b * C values, at channel by * b * C */
+            const int8_t *px = row + (size_t)by * (size_t)run;
+            for (x = 0; x < p->in_w; ++x, px += in_c) {
+                gd_copy_s8(px, out_row + (size_t)x * (size_t)run, run);
+            }
+            continue;
+        }
         for (x = 0; x < out_w; ++x) {
             const int8_t *px = row + (size_t)(x / b) * (size_t)in_c;
             const int32_t bx = x % b;
-            int8_t *out = output + ((size_t)(y - band->row_begin) * (size_t)out_w + (size_t)x) * (size_t)p->out_c;
-            if (!p->crd || p->out_c == 1) {   /* DCR (or one channel): the b output pixels of this input
-                                                 pixel and row are one run of b * C */
-                gd_copy_s8(px + (size_t)by * (size_t)b * (size_t)p->out_c, out, b * p->out_c);
-                x += b - 1;
-                continue;
-            }
+            int8_t *out = out_row + (size_t)x * (size_t)p->out_c;
             for (c = 0; c < p->out_c; ++c) {
-                out[c] = px[p->crd ? ((c * b + by) * b + bx) : ((by * b + bx) * p->out_c + c)];
+                out[c] = px[(c * b + by) * b + bx];
             }
         }
     }

@@ -27,18 +27,24 @@ void gd_maxpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
             int32_t kx0, kx1;
             gd_window_taps(ox, p->stride_w, p->pad_left, p->dilation_w, p->in_w, p->kernel_w, &kx0, &kx1);
 #if GD_HELIUM
-            for (c = 0; c < p->channels; c += 16) {   /* 16 channels per vector, a predicated tail */
-                const mve_pred16_t pr = vctp8q((uint32_t)(p->channels - c));
-                int8x16_t m = vdupq_n_s8(-128);
-                for (ky = ky0; ky < ky1; ++ky) {
-                    const int32_t iy = oy * p->stride_h - p->pad_top + ky * p->dilation_h;
-                    for (kx = kx0; kx < kx1; ++kx) {
-                        const int32_t ix = ox * p->stride_w - p->pad_left + kx * p->dilation_w;
-                        m = vmaxq_s8(m, vldrbq_z_s8(input + (size_t)(iy - band->in_row0) * in_row +
-                                                    (size_t)ix * (size_t)p->channels + (size_t)c, pr));
+            {   /* 16 channels per vector, a predicated tail; pointers stepped, not recomputed */
+                const size_t channels = (size_t)p->channels, step_x = (size_t)p->dilation_w * channels;
+                const size_t step_y = (size_t)p->dilation_h * in_row;
+                const int8_t *first = input + (size_t)(oy * p->stride_h - p->pad_top + ky0 * p->dilation_h -
+                                                       band->in_row0) * in_row +
+                                      (size_t)(ox * p->stride_w - p->pad_left + kx0 * p->dilation_w) * channels;
+                for (c = 0; c < p->channels; c += 16) {
+                    const mve_pred16_t pr = vctp8q((uint32_t)(p->channels - c));
+                    const int8_t *row = first + c;
+                    int8x16_t m = vdupq_n_s8(-128);
+                    for (ky = ky0; ky < ky1; ++ky, row += step_y) {
+                        const int8_t *x = row;
+                        for (kx = kx0; kx < kx1; ++kx, x += step_x) {
+                            m = vmaxq_s8(m, vldrbq_z_s8(x, pr));
+                        }
                     }
+                    vstrbq_p_s8(out + c, m, pr);
                 }
-                vstrbq_p_s8(out + c, m, pr);
             }
 #else
             for (c = 0; c < p->channels; ++c) {
