@@ -100,12 +100,44 @@ void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *inp
     }
 }
 
+/* Mul of two contiguous operands of the output's shape. */
+static void mul_flat(const gd_mul_params_t *p, const int8_t *x1, const int8_t *x2, int8_t *output, int32_t count)
+{
+    int32_t i = 0;
+#if GD_HELIUM
+    const gd_requant_x4_t r = gd_requant_x4(p->left_shift, p->output_multiplier, p->output_shift);
+    const int32_t o1 = p->input1_offset, o2 = p->input2_offset, offset = p->output_offset;
+    const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+    for (; i + 4 <= count; i += 4) {
+        const int32x4_t acc = vmulq_s32(vaddq_n_s32(vldrbq_s32(x1 + i), o1), vaddq_n_s32(vldrbq_s32(x2 + i), o2));
+        const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), r.m, r.right, r.fix);
+        vstrbq_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi));
+    }
+    if (i < count) {
+        const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
+        const int32x4_t acc = vmulq_s32(vaddq_n_s32(vldrbq_z_s32(x1 + i, pr), o1), vaddq_n_s32(vldrbq_z_s32(x2 + i, pr), o2));
+        const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), r.m, r.right, r.fix);
+        vstrbq_p_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi), pr);
+    }
+#else
+    for (; i < count; ++i) {
+        const int32_t acc = ((int32_t)x1[i] + p->input1_offset) * ((int32_t)x2[i] + p->input2_offset);
+        const int32_t y = gd_requantize(gd_shl(acc, p->left_shift), p->output_multiplier, p->output_shift) + p->output_offset;
+        output[i] = (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+    }
+#endif
+}
+
 void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output)
 {
     const int8_t *x1 = (p->input1_const != NULL) ? p->input1_const : input1;
     const int8_t *x2 = (p->input2_const != NULL) ? p->input2_const : input2;
     int32_t a, b, c, d;
     size_t o = 0;
+    if (dense(p->out_shape, p->input1_strides) && dense(p->out_shape, p->input2_strides)) {
+        mul_flat(p, x1, x2, output, p->out_shape[0] * p->out_shape[1] * p->out_shape[2] * p->out_shape[3]);
+        return;
+    }
     for (a = 0; a < p->out_shape[0]; ++a) {
         for (b = 0; b < p->out_shape[1]; ++b) {
             for (c = 0; c < p->out_shape[2]; ++c) {
@@ -120,12 +152,44 @@ void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *inp
     }
 }
 
+/* Min/Max of two contiguous operands of the output's shape that need no rescale: 16 lanes. */
+static int minmax_flat(const gd_minmax_params_t *p, const int8_t *x1, const int8_t *x2, int8_t *output, int32_t count)
+{
+#if GD_HELIUM
+    int32_t i;
+    if (!((p->input1 == NULL || p->input1->identity) && (p->input2 == NULL || p->input2->identity))) {
+        return 0;
+    }
+    for (i = 0; i + 16 <= count; i += 16) {
+        const int8x16_t a = vld1q_s8(x1 + i), b = vld1q_s8(x2 + i);
+        vst1q_s8(output + i, p->is_max ? vmaxq_s8(a, b) : vminq_s8(a, b));
+    }
+    if (i < count) {
+        const mve_pred16_t pr = vctp8q((uint32_t)(count - i));
+        const int8x16_t a = vldrbq_z_s8(x1 + i, pr), b = vldrbq_z_s8(x2 + i, pr);
+        vstrbq_p_s8(output + i, p->is_max ? vmaxq_s8(a, b) : vminq_s8(a, b), pr);
+    }
+    return 1;
+#else
+    (void)p;
+    (void)x1;
+    (void)x2;
+    (void)output;
+    (void)count;
+    return 0;
+#endif
+}
+
 void gd_minmax_s8(const gd_minmax_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output)
 {
     const int8_t *x1 = (p->input1_const != NULL) ? p->input1_const : input1;
     const int8_t *x2 = (p->input2_const != NULL) ? p->input2_const : input2;
     int32_t a, b, c, d;
     size_t o = 0;
+    if (dense(p->out_shape, p->input1_strides) && dense(p->out_shape, p->input2_strides) &&
+        minmax_flat(p, x1, x2, output, p->out_shape[0] * p->out_shape[1] * p->out_shape[2] * p->out_shape[3])) {
+        return;
+    }
     for (a = 0; a < p->out_shape[0]; ++a) {
         for (b = 0; b < p->out_shape[1]; ++b) {
             for (c = 0; c < p->out_shape[2]; ++c) {

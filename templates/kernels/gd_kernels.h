@@ -214,6 +214,8 @@ void gd_l2norm_vector_s8(const gd_l2norm_params_t *p, const int8_t *input, size_
 void gd_reduce_s8(const gd_reduce_params_t *p, const int8_t *input, int8_t *output);
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
 void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count);
+int32_t gd_pad_run(const int32_t *index, int32_t size, int32_t *lo, int32_t *n);
+void gd_pad_line(const int8_t *src, int8_t *out, int32_t lo, int32_t n, int32_t size, int32_t value);
 void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_pad_s8(const gd_pad_params_t *p, const int8_t *input, int8_t *output);

@@ -151,14 +151,52 @@ void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const gd_band_t *
     }
 }
 
+/* The innermost map of a Pad: when it is one contiguous run (index[d] = d - lo for d in [lo, lo + n),
+ * -1 elsewhere) returns 1 with lo and n, so every line is pad values, a copy, pad values. */
+int32_t gd_pad_run(const int32_t *index, int32_t size, int32_t *lo, int32_t *n)
+{
+    int32_t d = 0, start;
+    while (d < size && index[d] < 0) {
+        ++d;
+    }
+    start = d;
+    while (d < size && index[d] == d - start) {
+        ++d;
+    }
+    *lo = start;
+    *n = d - start;
+    while (d < size && index[d] < 0) {
+        ++d;
+    }
+    return d == size;
+}
+
+/* One padded line of `size` values: lo pad values, n values from src, the rest pad values (src
+ * may be NULL when n is 0). */
+void gd_pad_line(const int8_t *src, int8_t *out, int32_t lo, int32_t n, int32_t size, int32_t value)
+{
+    memset(out, value, (size_t)lo);
+    gd_copy_s8(src, out + lo, n);
+    memset(out + lo + n, value, (size_t)(size - lo - n));
+}
+
 void gd_pad_s8(const gd_pad_params_t *p, const int8_t *input, int8_t *output)
 {
     const int32_t *i0 = p->index, *i1 = i0 + p->out_shape[0], *i2 = i1 + p->out_shape[1], *i3 = i2 + p->out_shape[2];
-    int32_t a, b, c, d;
+    int32_t a, b, c, d, lo, n;
+    const int runs = p->in_strides[3] == 1 && gd_pad_run(i3, p->out_shape[3], &lo, &n);
     size_t o = 0;
     for (a = 0; a < p->out_shape[0]; ++a) {
         for (b = 0; b < p->out_shape[1]; ++b) {
             for (c = 0; c < p->out_shape[2]; ++c) {
+                if (runs) {
+                    const int inside = i0[a] >= 0 && i1[b] >= 0 && i2[c] >= 0;
+                    gd_pad_line(inside ? input + i0[a] * p->in_strides[0] + i1[b] * p->in_strides[1] +
+                                             i2[c] * p->in_strides[2] : NULL,
+                                output + o, lo, inside ? n : 0, p->out_shape[3], p->pad_value);
+                    o += (size_t)p->out_shape[3];
+                    continue;
+                }
                 for (d = 0; d < p->out_shape[3]; ++d) {
                     const int inside = i0[a] >= 0 && i1[b] >= 0 && i2[c] >= 0 && i3[d] >= 0;
                     output[o++] = inside ? input[i0[a] * p->in_strides[0] + i1[b] * p->in_strides[1] +

@@ -79,6 +79,33 @@ void gd_avgpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
             int32_t kx0, kx1, n;
             gd_window_taps(ox, p->stride_w, p->pad_left, p->dilation_w, p->in_w, p->kernel_w, &kx0, &kx1);
             n = p->count_include_pad ? p->kernel_h * p->kernel_w : (ky1 - ky0) * (kx1 - kx0);
+#if GD_HELIUM
+            {   /* four channels per vector: sum x over the real taps, + taps * input_offset (the
+                   same exact sum), then gd_requantize_x4 with the divisor's multiplier */
+                const size_t channels = (size_t)p->channels, step_x = (size_t)p->dilation_w * channels;
+                const size_t step_y = (size_t)p->dilation_h * in_row;
+                const int8_t *first = input + (size_t)(oy * p->stride_h - p->pad_top + ky0 * p->dilation_h -
+                                                       band->in_row0) * in_row +
+                                      (size_t)(ox * p->stride_w - p->pad_left + kx0 * p->dilation_w) * channels;
+                const gd_requant_x4_t r = gd_requant_x4(p->left_shift, p->count_multiplier[n], p->count_shift[n]);
+                const int32_t base = (ky1 - ky0) * (kx1 - kx0) * p->input_offset;
+                const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+                for (c = 0; c < p->channels; c += 4) {
+                    const mve_pred16_t pr = vctp32q((uint32_t)(p->channels - c));
+                    const int8_t *row = first + c;
+                    int32x4_t sum = vdupq_n_s32(base), y;
+                    for (ky = ky0; ky < ky1; ++ky, row += step_y) {
+                        const int8_t *x = row;
+                        for (kx = kx0; kx < kx1; ++kx, x += step_x) {
+                            sum = vaddq_s32(sum, vldrbq_z_s32(x, pr));
+                        }
+                    }
+                    y = gd_requantize_x4(vmulq_n_s32(sum, r.scale), r.m, r.right, r.fix);
+                    vstrbq_p_s32(out + c, vminq_s32(vmaxq_s32(vaddq_n_s32(y, p->output_offset), lo), hi), pr);
+                }
+                continue;
+            }
+#endif
             for (c0 = 0; c0 < p->channels; c0 += GD_POOL_CHUNK) {
                 const int32_t c1 = (c0 + GD_POOL_CHUNK < p->channels) ? c0 + GD_POOL_CHUNK : p->channels;
                 for (c = c0; c < c1; ++c) {

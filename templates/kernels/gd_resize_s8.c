@@ -23,6 +23,24 @@ void gd_resize_linear_s8(const gd_resize_params_t *p, const int8_t *input, int8_
             const size_t i1 = (size_t)p->index1_w[ox] * (size_t)p->channels;
             const int32_t wx1 = p->weight1_w[ox], wx0 = one - wx1;
             int8_t *out = output + ((size_t)oy * (size_t)p->out_w + (size_t)ox) * (size_t)p->channels;
+#if GD_HELIUM
+            {   /* four channels per vector: the same exact products, then gd_requantize_x4 */
+                const int32_t off = p->input_offset, offset = p->output_offset, n = p->channels;
+                const gd_requant_x4_t r = gd_requant_x4(p->left_shift, p->multiplier, p->shift);
+                const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
+                for (c = 0; c < n; c += 4) {
+                    const mve_pred16_t pr = vctp32q((uint32_t)(n - c));
+                    const int32x4_t top = vmlaq_n_s32(vmulq_n_s32(vaddq_n_s32(vldrbq_z_s32(r0 + i0 + c, pr), off), wx0),
+                                                      vaddq_n_s32(vldrbq_z_s32(r0 + i1 + c, pr), off), wx1);
+                    const int32x4_t bottom = vmlaq_n_s32(vmulq_n_s32(vaddq_n_s32(vldrbq_z_s32(r1 + i0 + c, pr), off), wx0),
+                                                         vaddq_n_s32(vldrbq_z_s32(r1 + i1 + c, pr), off), wx1);
+                    const int32x4_t acc = vmlaq_n_s32(vmulq_n_s32(top, wy0), bottom, wy1);
+                    const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), r.m, r.right, r.fix);
+                    vstrbq_p_s32(out + c, vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi), pr);
+                }
+                continue;
+            }
+#endif
             for (c = 0; c < p->channels; ++c) {
                 const int32_t top = ((int32_t)r0[i0 + (size_t)c] + p->input_offset) * wx0 +
                                     ((int32_t)r0[i1 + (size_t)c] + p->input_offset) * wx1;
@@ -38,14 +56,12 @@ void gd_resize_linear_s8(const gd_resize_params_t *p, const int8_t *input, int8_
 
 void gd_resize_nearest_s8(const gd_resize_params_t *p, const int8_t *input, int8_t *output)
 {
-    int32_t c, oy, ox;
+    int32_t oy, ox;
     for (oy = 0; oy < p->out_h; ++oy) {
         for (ox = 0; ox < p->out_w; ++ox) {
             const int8_t *x = input + ((size_t)p->index0_h[oy] * (size_t)p->in_w + (size_t)p->index0_w[ox]) * (size_t)p->channels;
-            int8_t *out = output + ((size_t)oy * (size_t)p->out_w + (size_t)ox) * (size_t)p->channels;
-            for (c = 0; c < p->channels; ++c) {
-                out[c] = (int8_t)gd_requant_one(p->requant, x[c]);
-            }
+            gd_requant_s8(p->requant, x, output + ((size_t)oy * (size_t)p->out_w + (size_t)ox) * (size_t)p->channels,
+                          p->channels);   /* a copy of the pixel's channels when no rescale */
         }
     }
 }

@@ -134,10 +134,17 @@ void gd_pad_rows_s8(const gd_pad_params_t *p, const gd_band_t *band, const int8_
 {
     const int32_t *ih = p->index + p->out_shape[0], *iw = ih + p->out_shape[1], *ic = iw + p->out_shape[2];
     const int32_t out_w = p->out_shape[2], out_c = p->out_shape[3];
-    int32_t y, x, c;
+    int32_t y, x, c, lo, n;
+    const int runs = p->in_strides[3] == 1 && gd_pad_run(ic, out_c, &lo, &n);
     for (y = band->row_begin; y < band->row_end; ++y) {
         int8_t *out = output + (size_t)(y - band->row_begin) * (size_t)out_w * (size_t)out_c;
         for (x = 0; x < out_w; ++x) {
+            if (runs) {   /* the pixel's channels: pad values, one copy, pad values */
+                const int inside = ih[y] >= 0 && iw[x] >= 0;
+                gd_pad_line(inside ? input + (ih[y] - band->in_row0) * p->in_strides[1] + iw[x] * p->in_strides[2] : NULL,
+                            out + (size_t)x * (size_t)out_c, lo, inside ? n : 0, out_c, p->pad_value);
+                continue;
+            }
             for (c = 0; c < out_c; ++c) {
                 int8_t v = (int8_t)p->pad_value;
                 if (ih[y] >= 0 && iw[x] >= 0 && ic[c] >= 0) {

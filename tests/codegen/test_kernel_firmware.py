@@ -104,6 +104,25 @@ def other_cases(rng):
     for kind, c in (("Add", 1), ("Add", 3), ("Add", 17), ("Sub", 3)):   # the Helium add's 4-lane tail
         nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
         yield f"{kind}c{c}", prescaled(nodes, [("x0", [1, c, 3, 5]), ("b", [1, c, 3, 5])], c, 3.0)
+    for kind, c in (("Mul", 17), ("Mul", 3)):   # the Helium mul (dense operands)
+        nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
+        yield f"{kind}c{c}", prescaled(nodes, [("x0", [1, c, 3, 5]), ("b", [1, c, 3, 5])], c, 3.0)
+    for kind, c in (("Max", 17), ("Min", 5)):   # operands on the output's grid: the 16-lane path
+        nodes = [helper.make_node(kind, ["x", "x"], ["y"])]
+        yield f"{kind}same{c}", prescaled(nodes, [("x0", [1, c, 3, 5])], c, 3.0)
+    for c in (1, 5, 17):   # the Helium average pool's 4-lane tail
+        yield f"AveragePool3s1c{c}", prescaled(
+            [helper.make_node("AveragePool", ["x"], ["y"], kernel_shape=[3, 3], strides=[1, 1], pads=[1, 1, 1, 1],
+                              count_include_pad=c % 2)], [("x0", [1, c, 5, 6])], c, 2.0)
+    for mode, c in (("linear", 17), ("linear", 5), ("nearest", 3), ("nearest", 17)):
+        yield f"resize_{mode}{c}", prescaled([helper.make_node("Resize", ["x", "", "sc"], ["y"], mode=mode)],
+                                             [("x0", [1, c, 3, 4])], c, 2.0,
+                                             [numpy_helper.from_array(np.array([1, 1, 2, 1.5], np.float32), "sc")])
+    for c, pads in ((3, [0, 0, 1, 2, 0, 0, 1, 1]), (5, [0, 1, 1, 0, 0, 2, 0, 1]), (17, [0, 0, 0, 1, 0, 0, 0, 0])):
+        yield f"pad{c}", prescaled([helper.make_node("Pad", ["x", "pads", "cval"], ["y"], mode="constant")],
+                                   [("x0", [1, c, 3, 4])], c, 2.0,
+                                   [numpy_helper.from_array(np.array(pads, np.int64), "pads"),
+                                    numpy_helper.from_array(np.array(0.75, np.float32), "cval")])
     for kind in ("Add", "Sub", "Mul", "Max"):
         for other in ((1, 5, 4, 6), (1, 1, 4, 6), (1, 5, 1, 1)):
             nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
