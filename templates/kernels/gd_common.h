@@ -127,33 +127,35 @@ static inline uint64_t gd_isqrt_u64(uint64_t n)
 }
 
 #if GD_HELIUM
-/* gd_requantize on four lanes whose left shift the caller applied (x = acc * 2^max(shift, 0)):
- * SRDHM(x, m) is vqrdmulh (round half up, as gd_srdhm); RoundingDivideByPOT rounds half away
- * from zero and vrshl half up, so a negative value is decremented first where there is a right
- * shift: (v - 1 + 2^(e-1)) >> e is exactly the rounding half away from zero of v / 2^e for v < 0
- * (v > INT32_MIN: |m| < 2^31). vneg_right = min(shift, 0) per lane, fix = all ones in the lanes
- * with shift < 0 (else 0): the decrement is (v >> 31) & fix, no predicate. */
-static inline int32x4_t gd_requantize_x4(int32x4_t x, int32x4_t m, int32x4_t vneg_right, int32x4_t fix)
-{
-    int32x4_t v = vqrdmulhq_s32(x, m);
-    v = vaddq_s32(v, vandq_s32(vshrq_n_s32(v, 31), fix));
-    return vrshlq_s32(v, vneg_right);
-}
-
-/* The lane constants of one (multiplier, shift) for gd_requantize_x4. */
+/* The constants of one (multiplier, shift) for gd_requantize_x4, all scalars (they travel in core
+ * registers: a kernel with three requantizations would otherwise run out of vector registers). */
 typedef struct {
-    int32x4_t m, right, fix;
-    int32_t scale;  /* 2^max(shift, 0), times the caller's headroom shift */
+    int32_t m;          /* the multiplier */
+    int32_t neg_right;  /* min(shift, 0): vrshl by it is the rounding right shift */
+    int32_t fix;        /* 1 when shift < 0 (there is a right shift), else 0 */
+    int32_t scale;      /* 2^max(shift, 0), times the caller's headroom shift 2^headroom */
 } gd_requant_x4_t;
 
 static inline gd_requant_x4_t gd_requant_x4(int32_t headroom, int32_t m, int32_t shift)
 {
     gd_requant_x4_t r;
-    r.m = vdupq_n_s32(m);
-    r.right = vdupq_n_s32(shift < 0 ? shift : 0);
-    r.fix = vdupq_n_s32(shift < 0 ? -1 : 0);
+    r.m = m;
+    r.neg_right = (shift < 0) ? shift : 0;
+    r.fix = (shift < 0) ? 1 : 0;
     r.scale = (int32_t)1 << (headroom + (shift > 0 ? shift : 0));
     return r;
+}
+
+/* gd_requantize on four lanes whose left shift the caller applied (x = acc * r->scale):
+ * SRDHM(x, m) is vqrdmulh (round half up, as gd_srdhm); RoundingDivideByPOT rounds half away
+ * from zero and vrshl half up, so a negative value is decremented first where there is a right
+ * shift: (v - 1 + 2^(e-1)) >> e is exactly the rounding half away from zero of v / 2^e for v < 0
+ * (v > INT32_MIN: m < 2^31). The decrement is v + (v >> 31) * fix, one multiply-add. */
+static inline int32x4_t gd_requantize_x4(int32x4_t x, const gd_requant_x4_t *r)
+{
+    int32x4_t v = vqrdmulhq_n_s32(x, r->m);
+    v = vmlaq_n_s32(v, vshrq_n_s32(v, 31), r->fix);
+    return vrshlq_n_s32(v, r->neg_right);
 }
 #endif
 

@@ -93,14 +93,16 @@ static void conv1(const gd_conv_params_t *p, const window_t *win, int32_t oc, in
 }
 
 #if GD_HELIUM
-/* gd_requantize of four accumulators with per-lane multipliers and shifts (gd_requantize_x4),
+/* gd_requantize of four accumulators with per-lane multipliers and shifts (the lane-wise form of
+ * gd_requantize_x4: the decrement of negative values where shift < 0 is (v >> 31) & (shift >> 31)),
  * then the output offset and clamp. */
 static inline int32x4_t requant_channels(int32x4_t acc, int32x4_t m, int32x4_t shift, int32_t offset, int32x4_t lo,
                                          int32x4_t hi)
 {
     const int32x4_t zero = vdupq_n_s32(0);
-    const int32x4_t v = gd_requantize_x4(vshlq_s32(acc, vmaxq_s32(shift, zero)), m, vminq_s32(shift, zero),
-                                         vshrq_n_s32(shift, 31));
+    int32x4_t v = vqrdmulhq_s32(vshlq_s32(acc, vmaxq_s32(shift, zero)), m);
+    v = vaddq_s32(v, vandq_s32(vshrq_n_s32(v, 31), vshrq_n_s32(shift, 31)));
+    v = vrshlq_s32(v, vminq_s32(shift, zero));
     return vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi);
 }
 

@@ -18,11 +18,10 @@ static size_t offset_of(const int32_t *strides, int32_t a, int32_t b, int32_t c,
 
 #if GD_HELIUM
 static inline int32x4_t add_lanes(int32x4_t v1, int32x4_t v2, const gd_requant_x4_t *r1, const gd_requant_x4_t *r2,
-                                  const gd_requant_x4_t *ro, int32_t subtract, int32_t offset, int32x4_t lo, int32x4_t hi)
+                                  const gd_requant_x4_t *ro, int32_t sign, int32_t offset, int32x4_t lo, int32x4_t hi)
 {
-    const int32x4_t a1 = gd_requantize_x4(v1, r1->m, r1->right, r1->fix);
-    const int32x4_t a2 = gd_requantize_x4(v2, r2->m, r2->right, r2->fix);
-    const int32x4_t y = gd_requantize_x4(subtract ? vsubq_s32(a1, a2) : vaddq_s32(a1, a2), ro->m, ro->right, ro->fix);
+    const int32x4_t a1 = gd_requantize_x4(v1, r1);
+    const int32x4_t y = gd_requantize_x4(vmlaq_n_s32(a1, gd_requantize_x4(v2, r2), sign), ro);   /* a1 +/- a2 */
     return vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi);
 }
 #endif
@@ -38,7 +37,7 @@ void gd_add_flat_s8(const gd_add_params_t *p, const int8_t *x1, const int8_t *x2
     const gd_requant_x4_t r2 = gd_requant_x4(p->left_shift, p->input2_multiplier, p->input2_shift);
     const gd_requant_x4_t ro = gd_requant_x4(0, p->output_multiplier, p->output_shift);
     const int32x4_t b1 = vdupq_n_s32(p->input1_offset * r1.scale), b2 = vdupq_n_s32(p->input2_offset * r2.scale);
-    const int32_t offset = p->output_offset, subtract = p->subtract;
+    const int32_t offset = p->output_offset, sign = p->subtract ? -1 : 1;
     const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
     if (ro.scale != 1) {   /* an output left shift: the scalar code */
         for (; i < count; ++i) {
@@ -49,13 +48,13 @@ void gd_add_flat_s8(const gd_add_params_t *p, const int8_t *x1, const int8_t *x2
     for (; i + 4 <= count; i += 4) {
         const int32x4_t v1 = vmlaq_n_s32(b1, vldrbq_s32(x1 + i), r1.scale);
         const int32x4_t v2 = vmlaq_n_s32(b2, vldrbq_s32(x2 + i), r2.scale);
-        vstrbq_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, subtract, offset, lo, hi));
+        vstrbq_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, sign, offset, lo, hi));
     }
     if (i < count) {
         const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
         const int32x4_t v1 = vmlaq_n_s32(b1, vldrbq_z_s32(x1 + i, pr), r1.scale);
         const int32x4_t v2 = vmlaq_n_s32(b2, vldrbq_z_s32(x2 + i, pr), r2.scale);
-        vstrbq_p_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, subtract, offset, lo, hi), pr);
+        vstrbq_p_s32(output + i, add_lanes(v1, v2, &r1, &r2, &ro, sign, offset, lo, hi), pr);
     }
 #else
     for (; i < count; ++i) {
@@ -110,13 +109,13 @@ static void mul_flat(const gd_mul_params_t *p, const int8_t *x1, const int8_t *x
     const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
     for (; i + 4 <= count; i += 4) {
         const int32x4_t acc = vmulq_s32(vaddq_n_s32(vldrbq_s32(x1 + i), o1), vaddq_n_s32(vldrbq_s32(x2 + i), o2));
-        const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), r.m, r.right, r.fix);
+        const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), &r);
         vstrbq_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi));
     }
     if (i < count) {
         const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
         const int32x4_t acc = vmulq_s32(vaddq_n_s32(vldrbq_z_s32(x1 + i, pr), o1), vaddq_n_s32(vldrbq_z_s32(x2 + i, pr), o2));
-        const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), r.m, r.right, r.fix);
+        const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), &r);
         vstrbq_p_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi), pr);
     }
 #else

@@ -48,13 +48,12 @@ void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *ou
         const int32_t offset = p->output_offset;
         const int32x4_t lo = vdupq_n_s32(p->activation_min), hi = vdupq_n_s32(p->activation_max);
         for (i = 0; i + 4 <= count; i += 4) {
-            const int32x4_t v = gd_requantize_x4(vmlaq_n_s32(base, vldrbq_s32(input + i), r.scale), r.m, r.right, r.fix);
+            const int32x4_t v = gd_requantize_x4(vmlaq_n_s32(base, vldrbq_s32(input + i), r.scale), &r);
             vstrbq_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi));
         }
         if (i < count) {
             const mve_pred16_t pr = vctp32q((uint32_t)(count - i));
-            const int32x4_t v = gd_requantize_x4(vmlaq_n_s32(base, vldrbq_z_s32(input + i, pr), r.scale), r.m, r.right,
-                                                 r.fix);
+            const int32x4_t v = gd_requantize_x4(vmlaq_n_s32(base, vldrbq_z_s32(input + i, pr), r.scale), &r);
             vstrbq_p_s32(output + i, vminq_s32(vmaxq_s32(vaddq_n_s32(v, offset), lo), hi), pr);
         }
     }

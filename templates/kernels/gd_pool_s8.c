@@ -100,7 +100,7 @@ void gd_avgpool_s8(const gd_pool_params_t *p, const gd_band_t *band, const int8_
                             sum = vaddq_s32(sum, vldrbq_z_s32(x, pr));
                         }
                     }
-                    y = gd_requantize_x4(vmulq_n_s32(sum, r.scale), r.m, r.right, r.fix);
+                    y = gd_requantize_x4(vmulq_n_s32(sum, r.scale), &r);
                     vstrbq_p_s32(out + c, vminq_s32(vmaxq_s32(vaddq_n_s32(y, p->output_offset), lo), hi), pr);
                 }
                 continue;

@@ -35,7 +35,7 @@ void gd_resize_linear_s8(const gd_resize_params_t *p, const int8_t *input, int8_
                     const int32x4_t bottom = vmlaq_n_s32(vmulq_n_s32(vaddq_n_s32(vldrbq_z_s32(r1 + i0 + c, pr), off), wx0),
                                                          vaddq_n_s32(vldrbq_z_s32(r1 + i1 + c, pr), off), wx1);
                     const int32x4_t acc = vmlaq_n_s32(vmulq_n_s32(top, wy0), bottom, wy1);
-                    const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), r.m, r.right, r.fix);
+                    const int32x4_t y = gd_requantize_x4(vmulq_n_s32(acc, r.scale), &r);
                     vstrbq_p_s32(out + c, vminq_s32(vmaxq_s32(vaddq_n_s32(y, offset), lo), hi), pr);
                 }
                 continue;
