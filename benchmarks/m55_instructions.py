@@ -12,9 +12,12 @@ the firmware measures the instructions per tick with a loop of known length (2 i
 per iteration; 31.25 expected for a 32 MHz clock), reads the 64-bit tick count (24-bit
 counter + wraps counted in the SysTick exception) after every step of gd_model_run, and
 subtracts the cost of an empty bracket (two marks back to back). Counts are instructions,
-not cycles. Per conv layer the same CMSIS-NN call (same shapes, weights, multipliers and
-scratch, from the real binding) is also timed alone in a separate firmware ("direct"): the
-ratio is the overhead of our generated code around CMSIS-NN.
+not cycles. Per conv layer the same call (CMSIS-NN's, or our kernel's where the cmsis-nn back end
+keeps ours: the one-channel stem; same shapes, weights, multipliers and scratch, from the real
+binding) is also timed alone in a separate firmware ("direct"): the ratio is the overhead of our
+generated code around it, and a tiled segment's layers get a figure of their own. With the
+keypoint post-processing in the model, bench_main.c also runs it once after gd_model_run
+(post.bin): its instructions are reported beside the network's.
 
 Without MODEL: the zoo's Gideon (affine). Prints a markdown table; --write replaces the part
 of the given file between the markers <!-- m55-instructions --> and <!-- /m55-instructions -->.
@@ -120,14 +123,15 @@ static uint64_t now(void)
 
 
 def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[Path, list[str]]:
-    """Every CMSIS-NN conv call of the model alone, bracketed by counter reads."""
+    """Every conv layer's call alone (CMSIS-NN's, or our kernel's where the back end keeps ours), bracketed by
+    counter reads."""
     qgraph, params = load_spec(build)
     backend = select_backend("cmsis-nn", load_target("stm32n6"), cmsis_nn, env={})
     prog, names, body = Program(), [], []
     for i, op in enumerate(qgraph.ops):
         calls = backend.bind(qgraph, op, params[op.name], f"d{i}")
-        if len(calls) != 1 or calls[0].library != "cmsis-nn" or op.kind not in ("Conv", "Affine", "Gemm"):
-            continue
+        if len(calls) != 1 or op.kind not in ("Conv", "Affine", "Gemm"):
+            continue   # every conv layer: CMSIS-NN's call, or ours where the back end keeps ours (the stem)
         c = calls[0]
         declare_calls(prog, calls)
         src, dst = qgraph.tensor(c.reads[0]), qgraph.tensor(c.writes[0])
@@ -139,6 +143,7 @@ def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[P
         body.append(f"    t[{2 * k}] = now(); {text} t[{2 * k + 1}] = now();")
         names.append(op.name)
     lines = ["#include <stdint.h>", "#include <stddef.h>", '#include "arm_nnfunctions.h"', '#include "semihost.h"',
+             '#include "gd_kernels.h"',
              "#define SYST_CSR (*(volatile uint32_t *)0xE000E010u)", "#define SYST_RVR (*(volatile uint32_t *)0xE000E014u)",
              "#define SYST_CVR (*(volatile uint32_t *)0xE000E018u)",
              "#define GD_CHECK_CMSIS(call) do { if ((call) != ARM_CMSIS_NN_SUCCESS) { return 4; } } while (0)",
@@ -160,9 +165,10 @@ def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[P
     fw = B.qemu_dir(build)
     elf = work / "direct.elf"
     run_tool([find_tool("arm-none-eabi-gcc"), *ARM_CPU_FLAGS, opt, "-std=c99", "-ffunction-sections", "-fdata-sections",
-              *includes, f"-I{fw}", "-nostdlib", "-nostartfiles", "-T", str(fw / "mps3_an547.ld"), "-Wl,--gc-sections",
-              str(fw / "startup.c"), str(fw / "semihost.c"), str(work / "direct.c"), *objects, "-o", str(elf),
-              "-lm", "-lc", "-lgcc"], what="direct CMSIS-NN firmware")
+              *includes, f"-I{fw}", f"-I{build / 'kernels'}", "-nostdlib", "-nostartfiles", "-T",
+              str(fw / "mps3_an547.ld"), "-Wl,--gc-sections", str(fw / "startup.c"), str(fw / "semihost.c"),
+              str(work / "direct.c"), *map(str, sorted((build / "kernels").glob("*.c"))), *objects, "-o", str(elf),
+              "-lm", "-lc", "-lgcc"], what="direct conv firmware")
     return elf, names
 
 
@@ -188,7 +194,8 @@ def measure(model: str, kernels: str, opts: list[str], out: Path, cmsis_nn: str)
                                      log=lambda s: None)
     qgraph, _ = load_spec(build)
     macs = sum(op_macs(qgraph, op) for op in qgraph.ops)
-    result = {"model": Path(model).stem, "kernels": kernels, "macs": macs, "tiled": summary["tiled"], "runs": {}}
+    result = {"model": Path(model).stem, "kernels": kernels, "macs": macs, "tiled": summary["tiled"], "runs": {},
+              "layer_macs": {op.name: op_macs(qgraph, op) for op in qgraph.ops}}
     for opt in opts:
         work = Path(tempfile.mkdtemp(prefix="m55-", dir=out))
         per_tick, bracket, steps = parse_marks(run_counted(model_firmware(build, work, opt), work))
@@ -233,11 +240,12 @@ def table(results: list[dict]) -> str:
             lines.append(f"| {r['model']} | {r['kernels']} | {opt} | {p['keypoints']} | {p['detect']:,.0f} | "
                          f"{p['describe']:,.0f} | {total:,.0f} | {100 * total / r['runs'][opt]['total']:.2f} % |")
     lines += ["", "Per step: instructions, per MAC for the layers with MACs, else per output element; "
-              "`direct` = the same CMSIS-NN call alone in a firmware of its own, `ratio` = step / direct:", ""]
+              "`direct` = the same call (CMSIS-NN's, or ours where the back end keeps ours) alone in a firmware "
+              "of its own, `ratio` = step / direct:", ""]
     for r in results:
         for opt, run in r["runs"].items():
             lines += [f"**{r['model']}, {r['kernels']}, {opt}**", "",
-                      "| step | kind | MACs | instructions | per MAC | per output element | direct CMSIS-NN | ratio |",
+                      "| step | kind | MACs | instructions | per MAC | per output element | direct call | ratio |",
                       "|---|---|---|---|---|---|---|---|"]
             direct = run.get("direct", {})
             for s in run["steps"]:
@@ -248,6 +256,11 @@ def table(results: list[dict]) -> str:
                 ratio = "-" if d is None or d <= 0 else f"{s['instructions'] / d:.3f}"
                 lines.append(f"| {s['name']} | {s['kind']} | {s['macs']:,} | {s['instructions']:,.0f} | {per} | "
                              f"{per_element} | {d_text} | {ratio} |")
+            inside = [(n, d) for n, d in direct.items() if n not in {st["name"] for st in run["steps"]}]
+            if inside:
+                lines += ["", "Layers inside tiled segments, each call alone (whole tensor): " + "; ".join(
+                    f"{n} {d:,.0f}" + (f" ({d / r['layer_macs'][n]:.3f} per MAC)" if r["layer_macs"].get(n) else "")
+                    for n, d in inside)]
             lines.append("")
     return "\n".join(lines)
 

@@ -16,13 +16,14 @@ test_cmsis_kernels.py runs every family on the host and on QEMU's Cortex-M55, bi
   multiplier 1, no dilation), else ``arm_depthwise_conv_s8``. Weights 1HWO.
 - fully connected: ``arm_fully_connected_per_channel_s8``; its Helium path reads the
   kernel sums bias + input_offset * sum_k w from ``ctx.buf``: computed here, a constant.
-- Add: ``arm_elementwise_add_s8`` is TFLite's add, ours: ((x + offset) << left_shift)
-  requantized per input, summed, requantized, + offset, clamp. Not for Sub (CMSIS-NN has
-  none; a negated multiplier would round ties the other way) nor broadcasting.
-- MaxPool without a rescale (requant None or identity) and without dilation:
-  ``arm_max_pool_s8`` (max over the window's real taps).
 
 Kept on our kernels, and why:
+
+- Add and MaxPool: ``arm_elementwise_add_s8`` (TFLite's add: ((x + offset) << left_shift)
+  requantized per input, summed, requantized, + offset, clamp) and ``arm_max_pool_s8`` (max over
+  the window's real taps) give our integers, but our Helium kernels are faster on the
+  Cortex-M55 (Gideon, -O2: Add 7.25 against 13.75 instructions per output element, MaxPool
+  6.3-6.7 against 11.2-12.2; docs/firmware.md), so both stay ours.
 
 - Mul: our product is shifted left by ``left_shift`` (headroom) before the requantize;
   ``arm_elementwise_mul_s8`` requantizes the bare product, whose first rounding (SRDHM)
@@ -54,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from ..intparams import AddParams, ConvParams, PoolParams
+from ..intparams import ConvParams
 from ..ir import Graph, Op
 from ..layout import row_major_equivalent
 from . import portable
@@ -166,36 +167,7 @@ def bind_fully_connected(g: Graph, op: Op, p: ConvParams, namer: Namer) -> Call 
                 macs=rows * n * k, wrap="GD_CHECK_CMSIS", library="cmsis-nn")
 
 
-def bind_add(g: Graph, op: Op, p: AddParams, namer: Namer) -> Call | None:
-    shape = g.tensor(op.outputs[0]).shape
-    if p.subtract or p.input1_const is not None or p.input2_const is not None \
-            or any(tuple(g.tensor(n).shape) != tuple(shape) for n in op.inputs[:2]):
-        return None
-    args = ["{t:0}", "{t:1}", str(p.input1_offset), str(p.input1_multiplier), str(p.input1_shift),
-            str(p.input2_offset), str(p.input2_multiplier), str(p.input2_shift), str(p.left_shift), "{o:0}",
-            str(p.output_offset), str(p.output_multiplier), str(p.output_shift), str(p.activation_min),
-            str(p.activation_max), "{count}"]
-    return Call(op.name, op.kind, "arm_elementwise_add_s8", args, reads=list(op.inputs[:2]), writes=[op.outputs[0]],
-                macs=int(math.prod(shape)), rows_function="arm_elementwise_add_s8", rows_args=args,
-                wrap="GD_CHECK_CMSIS", library="cmsis-nn")
-
-
-def bind_maxpool(g: Graph, op: Op, p: PoolParams, namer: Namer) -> Call | None:
-    shape = g.tensor(op.inputs[0]).shape
-    rescales = p.requant is not None and not p.requant.identity
-    if p.kind != "max" or rescales or p.dilation_h != 1 or p.dilation_w != 1 or len(shape) != 4:
-        return None
-    _, c, _, w = shape
-    _, _, _, ow = g.tensor(op.outputs[0]).shape
-    params = f"&(const cmsis_nn_pool_params){{{{{p.stride_w}, {p.stride_h}}}, {{{p.pad_left}, {{pad_top}}}}, {{-128, 127}}}}"
-    args = [CTX_NONE, params, dims(1, "{in_h}", w, c), "{t:0}", dims(1, p.kernel_h, p.kernel_w, 1),
-            dims(1, "{out_h}", ow, c), "{o:0}"]
-    return Call(op.name, op.kind, "arm_max_pool_s8", args, reads=[op.inputs[0]], writes=[op.outputs[0]],
-                macs=c * g.tensor(op.outputs[0]).shape[2] * ow * p.kernel_h * p.kernel_w, banded=True,
-                window=(p.stride_h, p.pad_top), wrap="GD_CHECK_CMSIS", library="cmsis-nn")
-
-
-BINDERS = {ConvParams: bind_conv, AddParams: bind_add, PoolParams: bind_maxpool}
+BINDERS = {ConvParams: bind_conv}
 
 
 def bind(g: Graph, op: Op, params: Any, namer: Namer) -> list[Call]:

@@ -212,5 +212,5 @@ def test_the_cases_reach_every_cmsis_function(cases, cmsis_nn):
     """The cmsis-nn cases call every CMSIS-NN function the back end can choose."""
     prog = program(cases, cmsis_backend(open_cmsis_nn(cmsis_nn.resolve())))
     assert prog.functions >= {"arm_convolve_s8", "arm_convolve_1x1_s8", "arm_convolve_1x1_s8_fast",
-                              "arm_depthwise_conv_s8_opt", "arm_depthwise_conv_s8", "arm_elementwise_add_s8",
-                              "arm_max_pool_s8", "arm_fully_connected_per_channel_s8"}
+                              "arm_depthwise_conv_s8_opt", "arm_depthwise_conv_s8",
+                              "arm_fully_connected_per_channel_s8"}
