@@ -43,11 +43,13 @@ from gideon_deploy.codegen.backend import select_backend  # noqa: E402
 from gideon_deploy.codegen.spec import load_spec  # noqa: E402
 from gideon_deploy.codegen.toolchain import ARM_CPU_FLAGS, WARN_FLAGS, find_tool, run_tool  # noqa: E402
 from gideon_deploy.macs import op_macs  # noqa: E402
+from gideon_deploy.paths import templates_dir  # noqa: E402
 from gideon_deploy.target import load_target  # noqa: E402
 from tests.codegen.callfirmware import Program, declare_calls, whole_text  # noqa: E402
 
 SHARED = ROOT.parent / "shared"
 BENCH = ROOT / "benchmarks" / "m55"
+KERNELS = templates_dir() / "kernels"   # our kernels unprefixed, for the direct firmware
 MARK_BEGIN, MARK_END = "<!-- m55-instructions -->", "<!-- /m55-instructions -->"
 SITE = re.compile(r"^    /\* (?:op (.+?) \((\w+)\): (\d+) MACs|segment (\S+): (\d+) ops in (\d+) row bands \((\d+) MACs)", re.M)
 
@@ -72,12 +74,11 @@ def run_counted(elf: Path, work: Path) -> bytes:
 def model_firmware(build: Path, work: Path, opt: str) -> Path:
     fw = B.qemu_dir(build)
     includes, objects = B.library_objects(build, work / "model.elf", arm=True, flags=library_flags(opt))
-    sources = [fw / "startup.c", fw / "semihost.c", BENCH / "bench_main.c", build / "gd_model.c",
-               build / "gd_weights.c", *sorted((build / "kernels").glob("*.c"))]
+    sources = [fw / "startup.c", fw / "semihost.c", BENCH / "bench_main.c", *B.c_sources(build)]
     elf = work / "model.elf"
-    run_tool([find_tool("arm-none-eabi-gcc"), *arm_flags(opt), "-DGD_PROFILE", "-DGD_USE_SECTIONS", f"-I{build}",
-              f"-I{build / 'kernels'}", f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", "-T",
-              str(fw / "mps3_an547.ld"), "-Wl,--gc-sections", *map(str, sources), *objects, "-o", str(elf),
+    run_tool([find_tool("arm-none-eabi-gcc"), *arm_flags(opt), "-DGD_PROFILE", "-DGD_USE_SECTIONS",
+              *B.include_flags(build), f"-I{fw}", *includes, "-nostdlib", "-nostartfiles", f"-L{build / 'c'}", "-T",
+              str(fw / "mps3_an547.ld"), *B.qemu_extra_scripts(fw), "-Wl,--gc-sections", *map(str, sources), *objects, "-o", str(elf),
               "-lm", "-lc", "-lgcc"], what="benchmark firmware")
     return elf
 
@@ -102,7 +103,8 @@ def parse_post(path: Path, per_tick: float, bracket: float) -> dict | None:
 
 def sites_of(build: Path) -> list[dict]:
     sites = []
-    for m in SITE.finditer((build / "gd_model.c").read_text()):
+    name = json.loads((build / "gd_build.json").read_text())["c"]["name"]
+    for m in SITE.finditer((build / "c" / f"{name}.c").read_text()):
         if m.group(1):
             sites.append({"name": m.group(1), "kind": m.group(2), "macs": int(m.group(3))})
         else:
@@ -165,9 +167,9 @@ def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[P
     fw = B.qemu_dir(build)
     elf = work / "direct.elf"
     run_tool([find_tool("arm-none-eabi-gcc"), *ARM_CPU_FLAGS, opt, "-std=c99", "-ffunction-sections", "-fdata-sections",
-              *includes, f"-I{fw}", f"-I{build / 'kernels'}", "-nostdlib", "-nostartfiles", "-T",
+              *includes, f"-I{fw}", f"-I{KERNELS}", "-nostdlib", "-nostartfiles", "-T",
               str(fw / "mps3_an547.ld"), "-Wl,--gc-sections", str(fw / "startup.c"), str(fw / "semihost.c"),
-              str(work / "direct.c"), *map(str, sorted((build / "kernels").glob("*.c"))), *objects, "-o", str(elf),
+              str(work / "direct.c"), *map(str, sorted(KERNELS.glob("*.c"))), *objects, "-o", str(elf),
               "-lm", "-lc", "-lgcc"], what="direct conv firmware")
     return elf, names
 
