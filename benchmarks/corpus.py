@@ -101,14 +101,17 @@ def graph_figures(path: Path, shapes) -> dict:
 
 
 def agreement(path: Path, shapes, seed: int = 0) -> dict:
-    """The interpreter against onnxruntime's QDQ reference: per op (max LSB) and end to end;
-    {"error": ...} when the file has tensors the import leaves float (compile refuses it too)."""
-    from gideon_deploy.quant.storage import float_activations
+    """The interpreter against onnxruntime's QDQ reference: per op (max LSB) and end to end, the ops
+    the file leaves float on grids of their own as compile gives them; {"error": ...} when compile
+    refuses those ops."""
+    from gideon_deploy.errors import UnsupportedModelError
+    from gideon_deploy.quant.float_left import grid_float_left
 
     qgraph, _ = int8_inputs(import_qdq(load_model(str(path), input_shapes=shapes)))
-    left = float_activations(qgraph)
-    if left:
-        return {"error": f"{len(left)} float tensor(s) in the QDQ file: " + "; ".join(left)[:300]}
+    try:
+        qgraph, _ = grid_float_left(qgraph, path, default_calibration_source())
+    except UnsupportedModelError as exc:
+        return {"error": str(exc)[:300]}
     params = derive_params(qgraph)
     values = run_int8(qgraph, params, random_int8_inputs(qgraph, 1, seed)[0], outputs="all")
     rows = op_distances(qgraph, values)
@@ -129,6 +132,8 @@ def compile_one(path: Path, shapes, work: Path) -> dict:
            "quantization": s.get("quantization"), "seconds": round(time.perf_counter() - t0, 1)}
     if s.get("quantization") == "qdq":
         row["ort_agreement"] = s.get("ort_agreement")
+        if s.get("own_grids"):
+            row["own_grids"] = s["own_grids"]
     return row
 
 
@@ -195,6 +200,8 @@ def corpus_table(rows: list[dict]) -> str:
         a = r.get("agreement") or {}
         e = a.get("end_to_end") or {}
         ok = "yes" if r.get("ok") else "NO: " + str(r.get("error", "not identical")).replace("|", "/")[:120]
+        if r.get("own_grids"):
+            ok += " (own grid: " + ", ".join(r["own_grids"]) + ")"
         lines.append("| " + " | ".join([
             r["file"], ok, _cell(r.get("ops")), _cell(None if r.get("macs") is None else r["macs"] / 1e6, "{:.1f}"),
             _mib(r.get("weights_bytes")), _mib(r.get("activations_peak_bytes")), _mib(r.get("spilled_bytes")),
