@@ -12,9 +12,12 @@ the firmware measures the instructions per tick with a loop of known length (2 i
 per iteration; 31.25 expected for a 32 MHz clock), reads the 64-bit tick count (24-bit
 counter + wraps counted in the SysTick exception) after every step of gd_model_run, and
 subtracts the cost of an empty bracket (two marks back to back). Counts are instructions,
-not cycles. Per conv layer the same CMSIS-NN call (same shapes, weights, multipliers and
-scratch, from the real binding) is also timed alone in a separate firmware ("direct"): the
-ratio is the overhead of our generated code around CMSIS-NN.
+not cycles. Per conv layer the same call (CMSIS-NN's, or our kernel's where the cmsis-nn back end
+keeps ours: the one-channel stem; same shapes, weights, multipliers and scratch, from the real
+binding) is also timed alone in a separate firmware ("direct"): the ratio is the overhead of our
+generated code around it, and a tiled segment's layers get a figure of their own. With the
+keypoint post-processing in the model, bench_main.c also runs it once after gd_model_run
+(post.bin): its instructions are reported beside the network's.
 
 Without MODEL: the zoo's Gideon (affine). Prints a markdown table; --write replaces the part
 of the given file between the markers <!-- m55-instructions --> and <!-- /m55-instructions -->.
@@ -40,11 +43,13 @@ from gideon_deploy.codegen.backend import select_backend  # noqa: E402
 from gideon_deploy.codegen.spec import load_spec  # noqa: E402
 from gideon_deploy.codegen.toolchain import ARM_CPU_FLAGS, WARN_FLAGS, find_tool, run_tool  # noqa: E402
 from gideon_deploy.macs import op_macs  # noqa: E402
+from gideon_deploy.paths import templates_dir  # noqa: E402
 from gideon_deploy.target import load_target  # noqa: E402
 from tests.codegen.callfirmware import Program, declare_calls, whole_text  # noqa: E402
 
 SHARED = ROOT.parent / "shared"
 BENCH = ROOT / "benchmarks" / "m55"
+KERNELS = templates_dir() / "kernels"   # our kernels unprefixed, for the direct firmware
 MARK_BEGIN, MARK_END = "<!-- m55-instructions -->", "<!-- /m55-instructions -->"
 SITE = re.compile(r"^    /\* (?:op (.+?) \((\w+)\): (\d+) MACs|segment (\S+): (\d+) ops in (\d+) row bands \((\d+) MACs)", re.M)
 
@@ -87,6 +92,15 @@ def parse_marks(data: bytes) -> tuple[float, float, list[float]]:
     return per_tick, bracket, [float(d) * per_tick - bracket for d in np.diff(marks)]
 
 
+def parse_post(path: Path, per_tick: float, bracket: float) -> dict | None:
+    """The keypoint post-processing of one frame (bench_main.c post.bin), when the model has it."""
+    if not path.exists():
+        return None
+    w = np.frombuffer(path.read_bytes(), dtype="<u8").astype(np.float64)
+    return {"detect": (w[1] - w[0]) * per_tick - bracket, "describe": (w[2] - w[1]) * per_tick - bracket,
+            "keypoints": int(w[3])}
+
+
 def sites_of(build: Path) -> list[dict]:
     sites = []
     name = json.loads((build / "gd_build.json").read_text())["c"]["name"]
@@ -111,14 +125,15 @@ static uint64_t now(void)
 
 
 def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[Path, list[str]]:
-    """Every CMSIS-NN conv call of the model alone, bracketed by counter reads."""
+    """Every conv layer's call alone (CMSIS-NN's, or our kernel's where the back end keeps ours), bracketed by
+    counter reads."""
     qgraph, params = load_spec(build)
     backend = select_backend("cmsis-nn", load_target("stm32n6"), cmsis_nn, env={})
     prog, names, body = Program(), [], []
     for i, op in enumerate(qgraph.ops):
         calls = backend.bind(qgraph, op, params[op.name], f"d{i}")
-        if len(calls) != 1 or calls[0].library != "cmsis-nn" or op.kind not in ("Conv", "Affine", "Gemm"):
-            continue
+        if len(calls) != 1 or op.kind not in ("Conv", "Affine", "Gemm"):
+            continue   # every conv layer: CMSIS-NN's call, or ours where the back end keeps ours (the stem)
         c = calls[0]
         declare_calls(prog, calls)
         src, dst = qgraph.tensor(c.reads[0]), qgraph.tensor(c.writes[0])
@@ -130,6 +145,7 @@ def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[P
         body.append(f"    t[{2 * k}] = now(); {text} t[{2 * k + 1}] = now();")
         names.append(op.name)
     lines = ["#include <stdint.h>", "#include <stddef.h>", '#include "arm_nnfunctions.h"', '#include "semihost.h"',
+             '#include "gd_kernels.h"',
              "#define SYST_CSR (*(volatile uint32_t *)0xE000E010u)", "#define SYST_RVR (*(volatile uint32_t *)0xE000E014u)",
              "#define SYST_CVR (*(volatile uint32_t *)0xE000E018u)",
              "#define GD_CHECK_CMSIS(call) do { if ((call) != ARM_CMSIS_NN_SUCCESS) { return 4; } } while (0)",
@@ -151,9 +167,10 @@ def direct_firmware(build: Path, work: Path, opt: str, cmsis_nn: str) -> tuple[P
     fw = B.qemu_dir(build)
     elf = work / "direct.elf"
     run_tool([find_tool("arm-none-eabi-gcc"), *ARM_CPU_FLAGS, opt, "-std=c99", "-ffunction-sections", "-fdata-sections",
-              *includes, f"-I{fw}", "-nostdlib", "-nostartfiles", "-T", str(fw / "mps3_an547.ld"), "-Wl,--gc-sections",
-              str(fw / "startup.c"), str(fw / "semihost.c"), str(work / "direct.c"), *objects, "-o", str(elf),
-              "-lm", "-lc", "-lgcc"], what="direct CMSIS-NN firmware")
+              *includes, f"-I{fw}", f"-I{KERNELS}", "-nostdlib", "-nostartfiles", "-T",
+              str(fw / "mps3_an547.ld"), "-Wl,--gc-sections", str(fw / "startup.c"), str(fw / "semihost.c"),
+              str(work / "direct.c"), *map(str, sorted(KERNELS.glob("*.c"))), *objects, "-o", str(elf),
+              "-lm", "-lc", "-lgcc"], what="direct conv firmware")
     return elf, names
 
 
@@ -179,10 +196,12 @@ def measure(model: str, kernels: str, opts: list[str], out: Path, cmsis_nn: str)
                                      log=lambda s: None)
     qgraph, _ = load_spec(build)
     macs = sum(op_macs(qgraph, op) for op in qgraph.ops)
-    result = {"model": Path(model).stem, "kernels": kernels, "macs": macs, "tiled": summary["tiled"], "runs": {}}
+    result = {"model": Path(model).stem, "kernels": kernels, "macs": macs, "tiled": summary["tiled"], "runs": {},
+              "layer_macs": {op.name: op_macs(qgraph, op) for op in qgraph.ops}}
     for opt in opts:
         work = Path(tempfile.mkdtemp(prefix="m55-", dir=out))
         per_tick, bracket, steps = parse_marks(run_counted(model_firmware(build, work, opt), work))
+        post = parse_post(work / "post.bin", per_tick, bracket)
         sites = sites_of(build)
         ops = {op.name: op for op in qgraph.ops}
         for site in sites:   # MACs as macs.py counts them (conv and FC), and the output elements
@@ -192,13 +211,17 @@ def measure(model: str, kernels: str, opts: list[str], out: Path, cmsis_nn: str)
         if len(sites) != len(steps):
             sys.exit(f"{build}: {len(sites)} call sites but {len(steps)} measured steps")
         run = {"instructions_per_tick": per_tick, "bracket": bracket, "total": sum(steps),
-               "steps": [dict(s, instructions=n) for s, n in zip(sites, steps)]}
+               "steps": [dict(s, instructions=n) for s, n in zip(sites, steps)], "post": post}
         if kernels == "cmsis-nn":
             elf, names = direct_firmware(build, work, opt, cmsis_nn)
             run["direct"] = direct_counts(run_counted(elf, work), per_tick, names)
         result["runs"][opt] = run
         print(f"{result['model']} {kernels} {opt}: {run['total'] / 1e6:.1f} M instructions, "
               f"{run['total'] / macs:.3f} per MAC ({per_tick:.3f} instructions per tick)", flush=True)
+        if post:
+            print(f"  post-processing: {post['detect'] + post['describe']:,.0f} instructions "
+                  f"({post['keypoints']} keypoints), {100 * (post['detect'] + post['describe']) / run['total']:.2f} % "
+                  "of the network", flush=True)
     return result
 
 
@@ -208,12 +231,23 @@ def table(results: list[dict]) -> str:
         for opt, run in r["runs"].items():
             lines.append(f"| {r['model']} | {r['kernels']} | {opt} | {run['total'] / 1e6:,.1f} M | "
                          f"{run['total'] / r['macs']:.3f} | {r['macs'] / 1e6:,.1f} M |")
+    posts = [(r, opt, run["post"]) for r in results for opt, run in r["runs"].items() if run.get("post")]
+    if posts:
+        lines += ["", "Keypoint post-processing of one frame after `gd_model_run` (bench_main.c: threshold, NMS and "
+                  "top-K, then the descriptors; random int8 input):", "",
+                  "| model | kernels | opt | keypoints | detect | describe | total | share of the network |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r, opt, p in posts:
+            total = p["detect"] + p["describe"]
+            lines.append(f"| {r['model']} | {r['kernels']} | {opt} | {p['keypoints']} | {p['detect']:,.0f} | "
+                         f"{p['describe']:,.0f} | {total:,.0f} | {100 * total / r['runs'][opt]['total']:.2f} % |")
     lines += ["", "Per step: instructions, per MAC for the layers with MACs, else per output element; "
-              "`direct` = the same CMSIS-NN call alone in a firmware of its own, `ratio` = step / direct:", ""]
+              "`direct` = the same call (CMSIS-NN's, or ours where the back end keeps ours) alone in a firmware "
+              "of its own, `ratio` = step / direct:", ""]
     for r in results:
         for opt, run in r["runs"].items():
             lines += [f"**{r['model']}, {r['kernels']}, {opt}**", "",
-                      "| step | kind | MACs | instructions | per MAC | per output element | direct CMSIS-NN | ratio |",
+                      "| step | kind | MACs | instructions | per MAC | per output element | direct call | ratio |",
                       "|---|---|---|---|---|---|---|---|"]
             direct = run.get("direct", {})
             for s in run["steps"]:
@@ -224,6 +258,11 @@ def table(results: list[dict]) -> str:
                 ratio = "-" if d is None or d <= 0 else f"{s['instructions'] / d:.3f}"
                 lines.append(f"| {s['name']} | {s['kind']} | {s['macs']:,} | {s['instructions']:,.0f} | {per} | "
                              f"{per_element} | {d_text} | {ratio} |")
+            inside = [(n, d) for n, d in direct.items() if n not in {st["name"] for st in run["steps"]}]
+            if inside:
+                lines += ["", "Layers inside tiled segments, each call alone (whole tensor): " + "; ".join(
+                    f"{n} {d:,.0f}" + (f" ({d / r['layer_macs'][n]:.3f} per MAC)" if r["layer_macs"].get(n) else "")
+                    for n, d in inside)]
             lines.append("")
     return "\n".join(lines)
 

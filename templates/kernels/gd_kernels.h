@@ -83,6 +83,16 @@ typedef struct {
     const int8_t *input1_const, *input2_const;
 } gd_mul_params_t;
 
+/* One Add/Sub element. */
+static inline int8_t gd_add_one(const gd_add_params_t *p, int32_t x1, int32_t x2)
+{
+    const int32_t a1 = gd_requantize(gd_shl(x1 + p->input1_offset, p->left_shift), p->input1_multiplier, p->input1_shift);
+    const int32_t a2 = gd_requantize(gd_shl(x2 + p->input2_offset, p->left_shift), p->input2_multiplier, p->input2_shift);
+    const int32_t raw = p->subtract ? (a1 - a2) : (a1 + a2);
+    const int32_t y = gd_requantize(raw, p->output_multiplier, p->output_shift) + p->output_offset;
+    return (int8_t)gd_clamp(y, p->activation_min, p->activation_max);
+}
+
 /* MinMaxParams: both operands requantized to the output grid, then max (is_max) or min. */
 typedef struct {
     int32_t out_shape[4], input1_strides[4], input2_strides[4];
@@ -137,12 +147,15 @@ typedef struct {
     int32_t outer, axis_size, inner;
     int32_t axis;
     const int32_t *exp_table;  /* [256], by max - x */
-    int32_t exp_bits, inv_output_scale, inv_scale_bits, output_offset, activation_min, activation_max;
+    int32_t exp_bits, inv_output_scale, inv_scale_bits;
+    int32_t inv_norm, recip_shift;  /* the per-vector reciprocal (gd_reciprocal) */
+    int32_t output_offset, activation_min, activation_max;
 } gd_softmax_params_t;
 
 typedef struct {
     int32_t outer, axis_size, inner;
     int32_t axis, input_offset, min_norm, norm_frac_bits, inv_output_scale, inv_scale_bits;
+    int32_t inv_norm, recip_shift;  /* the per-vector reciprocal (gd_reciprocal) */
     int32_t output_offset, activation_min, activation_max;
 } gd_l2norm_params_t;
 
@@ -182,6 +195,7 @@ typedef struct {
 void gd_conv_s8(const gd_conv_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_fully_connected_s8(const gd_conv_params_t *p, const int8_t *input, int8_t *output);
 void gd_add_s8(const gd_add_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
+void gd_add_flat_s8(const gd_add_params_t *p, const int8_t *x1, const int8_t *x2, int8_t *output, int32_t count);
 void gd_mul_s8(const gd_mul_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_minmax_s8(const gd_minmax_params_t *p, const int8_t *input1, const int8_t *input2, int8_t *output);
 void gd_concat_s8(const gd_concat_params_t *p, const int8_t *const *inputs, int8_t *output);
@@ -199,6 +213,9 @@ void gd_l2norm_vector_s8(const gd_l2norm_params_t *p, const int8_t *input, size_
                          size_t out_stride);
 void gd_reduce_s8(const gd_reduce_params_t *p, const int8_t *input, int8_t *output);
 void gd_requant_s8(const gd_requant_params_t *p, const int8_t *input, int8_t *output, int32_t count);
+void gd_copy_s8(const int8_t *input, int8_t *output, int32_t count);
+int32_t gd_pad_run(const int32_t *index, int32_t size, int32_t *lo, int32_t *n);
+void gd_pad_line(const int8_t *src, int8_t *out, int32_t lo, int32_t n, int32_t size, int32_t value);
 void gd_gather_s8(const gd_gather_params_t *p, const int8_t *input, int8_t *output);
 void gd_depth_to_space_s8(const gd_depth_to_space_params_t *p, const gd_band_t *band, const int8_t *input, int8_t *output);
 void gd_pad_s8(const gd_pad_params_t *p, const int8_t *input, int8_t *output);

@@ -51,7 +51,9 @@ def conv_specs(rng, count: int):
              (1, 5, (3, 3), 2, "same", 1, 1), (17, 17, (3, 3), 2, "asym", 1, 1), (3, 5, (5, 5), 1, "top_left", 2, 1),
              (5, 5, (3, 3), 1, "same", 1, 5), (17, 17, (3, 3), 2, "bottom_right", 1, 17),
              (3, 6, (3, 3), 1, "same", 1, 3), (1, 5, (3, 3), 1, "same", 1, 1), (5, 5, (5, 5), 1, "asym", 2, 5),
-             (6, 9, (3, 3), 1, "same", 1, 3), (1, 3, (1, 3), 1, "none", 1, 1), (5, 5, (1, 1), 1, "none", 1, 5)]
+             (6, 9, (3, 3), 1, "same", 1, 3), (1, 3, (1, 3), 1, "none", 1, 1), (5, 5, (1, 1), 1, "none", 1, 5),
+             # one input channel (our Helium stem kernel, 16 output channels per pass, and its tails)
+             (1, 16, (3, 3), 2, "asym", 1, 1), (1, 17, (3, 3), 2, "same", 1, 1), (1, 35, (5, 5), 1, "bottom_right", 2, 1)]
     specs = list(fixed)
     while len(specs) < count:
         cin, cout = (int(v) for v in rng.choice([1, 3, 5, 17], 2))
@@ -96,6 +98,31 @@ def other_cases(rng):
                 attrs["count_include_pad"] = int(rng.integers(0, 2))
             yield f"{kind}{k}s{stride}c{c}", prescaled([helper.make_node(kind, ["x"], ["y"], **attrs)],
                                                        [("x0", [1, c, 7, 9])], c, 2.0)
+    for c in (1, 33):   # the Helium max pool's 16-lane tail
+        yield f"MaxPool3s1c{c}", prescaled([helper.make_node("MaxPool", ["x"], ["y"], kernel_shape=[3, 3], strides=[1, 1],
+                                                             pads=[1, 1, 1, 1])], [("x0", [1, c, 5, 6])], c, 2.0)
+    for kind, c in (("Add", 1), ("Add", 3), ("Add", 17), ("Sub", 3)):   # the Helium add's 4-lane tail
+        nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
+        yield f"{kind}c{c}", prescaled(nodes, [("x0", [1, c, 3, 5]), ("b", [1, c, 3, 5])], c, 3.0)
+    for kind, c in (("Mul", 17), ("Mul", 3)):   # the Helium mul (dense operands)
+        nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
+        yield f"{kind}c{c}", prescaled(nodes, [("x0", [1, c, 3, 5]), ("b", [1, c, 3, 5])], c, 3.0)
+    for kind, c in (("Max", 17), ("Min", 5)):   # operands on the output's grid: the 16-lane path
+        nodes = [helper.make_node(kind, ["x", "x"], ["y"])]
+        yield f"{kind}same{c}", prescaled(nodes, [("x0", [1, c, 3, 5])], c, 3.0)
+    for c in (1, 5, 17):   # the Helium average pool's 4-lane tail
+        yield f"AveragePool3s1c{c}", prescaled(
+            [helper.make_node("AveragePool", ["x"], ["y"], kernel_shape=[3, 3], strides=[1, 1], pads=[1, 1, 1, 1],
+                              count_include_pad=c % 2)], [("x0", [1, c, 5, 6])], c, 2.0)
+    for mode, c in (("linear", 17), ("linear", 5), ("nearest", 3), ("nearest", 17)):
+        yield f"resize_{mode}{c}", prescaled([helper.make_node("Resize", ["x", "", "sc"], ["y"], mode=mode)],
+                                             [("x0", [1, c, 3, 4])], c, 2.0,
+                                             [numpy_helper.from_array(np.array([1, 1, 2, 1.5], np.float32), "sc")])
+    for c, pads in ((3, [0, 0, 1, 2, 0, 0, 1, 1]), (5, [0, 1, 1, 0, 0, 2, 0, 1]), (17, [0, 0, 0, 1, 0, 0, 0, 0])):
+        yield f"pad{c}", prescaled([helper.make_node("Pad", ["x", "pads", "cval"], ["y"], mode="constant")],
+                                   [("x0", [1, c, 3, 4])], c, 2.0,
+                                   [numpy_helper.from_array(np.array(pads, np.int64), "pads"),
+                                    numpy_helper.from_array(np.array(0.75, np.float32), "cval")])
     for kind in ("Add", "Sub", "Mul", "Max"):
         for other in ((1, 5, 4, 6), (1, 1, 4, 6), (1, 5, 1, 1)):
             nodes = [helper.make_node(kind, ["x", "b"], ["y"])]
@@ -106,6 +133,21 @@ def other_cases(rng):
         yield f"gemm{rows}x{k}x{n}", make_model([helper.make_node("Gemm", ["x", "w", "bb"], ["y"], transB=1)],
                                                 [("x", [rows, k])], ["y"], inits)
     yield "softmax", prescaled([helper.make_node("Softmax", ["x"], ["y"], axis=1)], [("x0", [1, 17, 3, 4])], 17, 4.0)
+    # the Helium kernels' tails (4 and 16 lanes): odd channel counts, and Gideon's 65 / 64
+    for c in (1, 3, 5, 65):
+        yield f"softmax{c}", prescaled([helper.make_node("Softmax", ["x"], ["y"], axis=1)], [("x0", [1, c, 2, 3])],
+                                       c, float(rng.uniform(0.5, 8.0)))
+    for c in (1, 3, 5, 17, 64):
+        eps = numpy_helper.from_array(np.array(1e-12, np.float32), "eps")
+        nodes = [helper.make_node("ReduceL2", ["x"], ["n"], axes=[1], keepdims=1),
+                 helper.make_node("Clip", ["n", "eps"], ["nc"]), helper.make_node("Div", ["x", "nc"], ["y"])]
+        model = prescaled(nodes, [("x0", [1, c, 2, 3])], c, float(rng.uniform(0.5, 8.0)), [eps])
+        model.opset_import[0].version = 13
+        yield f"l2norm{c}", model
+    for c, b, mode in ((1, 2, "DCR"), (3, 2, "CRD"), (5, 3, "DCR"), (1, 8, "DCR"), (17, 2, "DCR")):
+        yield f"d2s{c}b{b}{mode}", prescaled(
+            [helper.make_node("DepthToSpace", ["x"], ["y"], blocksize=b, mode=mode)], [("x0", [1, c * b * b, 3, 2])],
+            c * b * b, 2.0)
     yield "sigmoid", prescaled([helper.make_node("Sigmoid", ["x"], ["y"])], [("x0", [1, 3, 5, 6])], 3, 4.0)
     yield "resize", prescaled([helper.make_node("Resize", ["x", "", "sc"], ["y"], mode="linear")],
                               [("x0", [1, 3, 4, 5])], 3, 2.0,
@@ -121,7 +163,7 @@ def collect(seed: int = 0):
     """(name, qgraph, params, interpreter values) of every case, deterministic."""
     rng = np.random.default_rng(seed)
     cases = []
-    for name, model in list(conv_cases(rng, 40)) + list(other_cases(rng)):
+    for name, model in list(conv_cases(rng, 43)) + list(other_cases(rng)):
         qg, params = quantize_for_test(fold_model(load_proto(model)), seed=len(cases))
         feeds = {n: rng.integers(-128, 128, qg.tensor(n).shape, dtype=np.int8) for n in qg.inputs}
         cases.append((name, qg, params, run_int8(qg, params, feeds, outputs="all")))
@@ -170,5 +212,5 @@ def test_the_cases_reach_every_cmsis_function(cases, cmsis_nn):
     """The cmsis-nn cases call every CMSIS-NN function the back end can choose."""
     prog = program(cases, cmsis_backend(open_cmsis_nn(cmsis_nn.resolve())))
     assert prog.functions >= {"arm_convolve_s8", "arm_convolve_1x1_s8", "arm_convolve_1x1_s8_fast",
-                              "arm_depthwise_conv_s8_opt", "arm_depthwise_conv_s8", "arm_elementwise_add_s8",
-                              "arm_max_pool_s8", "arm_fully_connected_per_channel_s8"}
+                              "arm_depthwise_conv_s8_opt", "arm_depthwise_conv_s8",
+                              "arm_fully_connected_per_channel_s8"}
