@@ -38,7 +38,7 @@ SAVINGS_HEAD = ["model", "ST KiB", "Pads kept, no sharing", "+ Pad fold", "+ in-
                 "+ stem streamed (default)"]
 
 HEAD = ["model", "ST KiB", "off KiB", "default KiB", "on KiB", "default/ST", "default plan", "off ms", "default ms",
-        "plan CPU s"]
+        "plan CPU s", "io kept KiB"]
 
 
 def measure(row, bench, target) -> dict:
@@ -48,12 +48,13 @@ def measure(row, bench, target) -> dict:
     default = plan_graph(qgraph, target, tile="auto")
     seconds = time.process_time() - t0
     on = plan_graph(qgraph, target, tile="on")
+    kept = plan_graph(qgraph, target, tile="auto", share_io=False)
     st = float(row["internal_ram_kib"])
     return {"name": row["name"], "st_internal_ram_kib": st, "untiled_kib": off.activations_peak_bytes / 1024,
             "default_kib": default.activations_peak_bytes / 1024, "tiled_kib": on.activations_peak_bytes / 1024,
             "default_mode": default.kind, "untiled_ms": estimate(qgraph, off, target).latency_ms,
             "default_ms": estimate(qgraph, default, target).latency_ms, "plan_cpu_seconds": seconds,
-            "ops": len(qgraph.ops)}
+            "io_kept_kib": kept.activations_peak_bytes / 1024, "ops": len(qgraph.ops)}
 
 
 def savings(row, bench, target, default_kib: float) -> list[float]:
@@ -87,7 +88,7 @@ def main() -> int:
         results.append(r)
         cells = [r["name"], f"{r['st_internal_ram_kib']:.1f}", f"{r['untiled_kib']:.1f}", f"{r['default_kib']:.1f}",
                  f"{r['tiled_kib']:.1f}", f"{r['default_kib'] / r['st_internal_ram_kib']:.2f}", r["default_mode"],
-                 f"{r['untiled_ms']:.3f}", f"{r['default_ms']:.3f}", f"{r['plan_cpu_seconds']:.2f}"]
+                 f"{r['untiled_ms']:.3f}", f"{r['default_ms']:.3f}", f"{r['plan_cpu_seconds']:.2f}", f"{r['io_kept_kib']:.1f}"]
         print(("| " + " | ".join(cells) + " |") if args.markdown else "  ".join(cells), flush=True)
     if args.savings:
         print("\n| " + " | ".join(SAVINGS_HEAD) + " |\n|" + "---|" * len(SAVINGS_HEAD))
@@ -99,8 +100,10 @@ def main() -> int:
                       + " |", flush=True)
     above = [r["name"] for r in results if r["default_kib"] > r["st_internal_ram_kib"]]
     slower = [r["name"] for r in results if r["default_ms"] > r["untiled_ms"] + 1e-9]
+    kept_above = [r["name"] for r in results if r["io_kept_kib"] > r["st_internal_ram_kib"]]
     print(f"\ndefault plan above ST's internal RAM: {len(above)} of {len(results)} {above}; "
-          f"slower than untiled in the latency model: {len(slower)} {slower}")
+          f"slower than untiled in the latency model: {len(slower)} {slower}; "
+          f"with inputs and outputs kept out of reuse (compile's default): {len(kept_above)} above {kept_above}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2, sort_keys=True)
