@@ -152,13 +152,8 @@ def squeezenet_qdq(tmp_path_factory):
 def test_compile_squeezenet_with_its_float_reducemean(squeezenet_qdq, tmp_path):
     """The ReduceMean quantize_static leaves float gets a grid of its own; the C is bit-exact with the
     interpreter; every op is within 1 LSB of onnxruntime's QDQ reference (the ReduceMean alone: float in
-    onnxruntime, requantized to our grid); end to end on photos no calibration saw, the float-left region
-    adds at most half an output step to the distance the int8 ops before it already have."""
-    from gideon_deploy.frontend import qdq_reference_session
-    from gideon_deploy.interp.int8 import dequantize_array, quantize_array
-    from gideon_deploy.paths import shared_dir
+    onnxruntime, requantized to our grid)."""
     from gideon_deploy.quant import default_calibration_source
-    from gideon_deploy.quant.data import iter_calibration
     from gideon_deploy.quant.float_left import grid_float_left
 
     path, shape = squeezenet_qdq
@@ -170,6 +165,20 @@ def test_compile_squeezenet_with_its_float_reducemean(squeezenet_qdq, tmp_path):
     qgraph, _ = int8_inputs(import_qdq(load_model(str(path), input_shapes={"input": shape})))
     qgraph, rows = grid_float_left(qgraph, path, default_calibration_source())
     _per_op_within_one_lsb(qgraph)
+
+
+def test_squeezenet_float_left_region_end_to_end_on_unseen_photos(squeezenet_qdq, shared):
+    """End to end on photos no calibration saw (../shared/images/train), the float-left region adds at
+    most half an output step to the distance the int8 ops before it already have."""
+    from gideon_deploy.frontend import qdq_reference_session
+    from gideon_deploy.interp.int8 import dequantize_array, quantize_array
+    from gideon_deploy.quant import default_calibration_source
+    from gideon_deploy.quant.data import iter_calibration
+    from gideon_deploy.quant.float_left import grid_float_left
+
+    path, shape = squeezenet_qdq
+    qgraph, _ = int8_inputs(import_qdq(load_model(str(path), input_shapes={"input": shape})))
+    qgraph, rows = grid_float_left(qgraph, path, default_calibration_source())
     params = derive_params(qgraph)
     mid = next(op for op in qgraph.ops if op.name == "/head/ReduceMean").inputs[0]   # the last int8 tensor
     proto = onnx.load(str(path))
@@ -178,7 +187,7 @@ def test_compile_squeezenet_with_its_float_reducemean(squeezenet_qdq, tmp_path):
     session = qdq_reference_session(proto.SerializeToString())
     q_in, q_mid, q_out = (qgraph.tensor(n).quant for n in ("input", mid, "logits"))
     d_mid = d_out = 0.0
-    photos = shared_dir() / "images" / "train"    # not the calibration photos
+    photos = shared / "images" / "train"    # not the calibration photos
     for x in iter_calibration(photos, shape, samples=6):
         ours = run_int8(qgraph, params, {"input": quantize_array(x, q_in)}, outputs=["logits", mid])
         logits, theirs_mid = session.run(["logits", mid_dq], {"input": x})
