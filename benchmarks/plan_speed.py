@@ -52,7 +52,7 @@ def timed_plan(g, target, repeat: int):
     cpu, wall, plan = [], [], None
     for _ in range(repeat):
         c0, w0 = time.process_time(), time.perf_counter()
-        plan = plan_graph(g, target, tile="auto")
+        plan = plan_graph(g, target, tile="auto", share_io=False)   # as the CLI: io kept out of reuse
         cpu.append(time.process_time() - c0)
         wall.append(time.perf_counter() - w0)
     return plan, statistics.median(cpu), statistics.median(wall)
