@@ -65,6 +65,10 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
               help="Fill outside a warped training photo: black (as the evaluation's viewpoint pairs) or reflected.")
 @click.option("--threshold-rule", type=click.Choice(["density", "ema"]), default="density", show_default=True,
               help="Exported threshold: calibrated to the teacher's keypoints per validation frame, or the paper's EMA.")
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True,
+              help="AdamW learning rate at the start (ReduceLROnPlateau halves it).")
+@click.option("--init", type=click.Path(dir_okay=False),
+              help="Start from this trained student ONNX (same options; fine-tuning) instead of seeded weights.")
 @click.option("--seed", type=NON_NEGATIVE, default=0, show_default=True, help="Seed of the student and the data.")
 @click.option("--threads", type=COUNT, default=2, show_default=True, help="torch threads.")
 @click.option("--checkpoint", type=click.Path(file_okay=False),
@@ -72,13 +76,14 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--heatmap-output", help="Teacher detector output name (default: detected).")
 @click.option("--desc-output", help="Teacher descriptor output name (default: detected).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, seed, threads, checkpoint, heatmap_output, desc_output, **student) -> None:
+                threshold_rule, lr, init, seed, threads, checkpoint, heatmap_output, desc_output, **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
     from ..zoo.distill import DistillConfig, distill
 
     cfg = DistillConfig(steps=steps, batch=batch, seed=seed, crop=crop or None, augs=augs,
                         val_every=val_every, threads=threads, kp_threshold=kp_threshold,
-                        balance=balance, warp_border=warp_border, threshold_rule=threshold_rule)
+                        balance=balance, warp_border=warp_border, threshold_rule=threshold_rule,
+                        init=init, lr=lr)
     options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
     as_usage_error(parse_options, "gideon", **options)
     s = distill(teacher, _split_dirs(images), output, student=options, config=cfg, checkpoint=checkpoint,

@@ -81,9 +81,11 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
     trainer, summary = run_training(t, images, cfg, folder, progress, targets)
     provenance = {"teacher": t.path.name, "images": sorted(Path(d).name for d in images),
                   "steps": summary["steps"], "batch": cfg.batch, "crop": cfg.crop, "seed": cfg.seed,
-                  "augs": cfg.augs, "kp_threshold": cfg.kp_threshold, "balance": cfg.balance,
+                  "augs": cfg.augs, "kp_threshold": cfg.kp_threshold, "balance": cfg.balance, "lr": cfg.lr,
                   "warp_border": cfg.warp_border, "threshold_rule": cfg.threshold_rule,
                   "threshold_calibration": summary["threshold_calibration"], "ema_threshold": summary["ema_threshold"]}
+    if summary["init"] is not None:
+        provenance["init"] = summary["init"]
     data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance)
     fig["path"] = str(write_atomically(output, data))
     fig["bytes"] = len(data)

@@ -6,6 +6,8 @@
   photo (augment.augmented_sample, generator ``default_rng([seed, i, j])``, i the
   photo's index in the sorted list); the teacher's targets are computed once
   for each and cached (teacher.build_targets).
+- Start: the seeded student, or (``init``) the weights of a trained student
+  ONNX of the same options (warmstart.py, a fine-tuning; recorded in the summary).
 - Step s draws its batch with ``default_rng([seed, 1, s])``: ``batch`` samples
   uniformly with replacement, each with a random grid-aligned square crop
   (``crop`` pixels, default 128) and one of the 8 symmetries of the square
@@ -41,6 +43,7 @@ from ...eval.datasets import list_images, read_image
 from .augment import augmented_sample, random_transform
 from .teacher import DETECTION_THRESHOLD, Teacher, build_targets, cache_key
 from .threshold import RULES, calibrated_threshold
+from .warmstart import file_digest, load_student_onnx
 
 VAL_EVERY_N = 10
 VAL_AUGS = 2
@@ -66,6 +69,7 @@ class DistillConfig:
     balance: str = "uncertainty"
     warp_border: str = "constant"
     threshold_rule: str = "density"
+    init: str | None = None
     student: dict[str, Any] = field(default_factory=dict)
 
 
@@ -156,6 +160,7 @@ class Trainer:
 
         self.cfg = cfg
         self.model = build("gideon", **cfg.student)
+        self.init = None if cfg.init is None else load_student_onnx(self.model, cfg.init, cfg.student)
         self.model.train()
         self.weights = UncertaintyWeights(2)
         self.opt = torch.optim.AdamW([
@@ -202,6 +207,8 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
     for k in ("steps", "threads", "threshold_rule"):   # none of them changes the trained weights
         d.pop(k)
     d["teacher"] = teacher.name
+    if cfg.init is not None:        # the starting weights by content, not by path
+        d["init"] = file_digest(Path(cfg.init))
     d["photos"] = [p.name for p in photos]
     return json.dumps(d, sort_keys=True)
 
@@ -242,11 +249,11 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
     photos, train_idx, val_idx = split_photos(images)
     cb = (lambda what: (lambda i, n: progress(what, i, n, {}))) if progress else (lambda what: None)
     cache = cache or checkpoint
+    trainer = Trainer(cfg)           # first: bad options or a bad --init fail before the teacher runs
     pool = make_pool(teacher, photos, train_idx, cfg.augs, cfg.seed, cache, "train", cb("teacher targets"),
                      cfg.warp_border)
     val = make_pool(teacher, photos, val_idx, VAL_AUGS, cfg.seed, cache, "val", cb("teacher targets (val)"),
                     cfg.warp_border)
-    trainer = Trainer(cfg)
     key = config_key(cfg, teacher.path, photos)
     state = load_checkpoint(checkpoint, key)
     if state is not None:
@@ -272,6 +279,6 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
                "steps": trainer.step, "steps_this_run": trainer.step - start,
                "seconds_this_run": round(time.perf_counter() - t0, 1),
                "teacher_keypoints_per_sample": float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean()),
-               "history": trainer.history, "ema_threshold": ema, "threshold_calibration": calibration,
+               "history": trainer.history, "init": trainer.init, "ema_threshold": ema, "threshold_calibration": calibration,
                "adaptive_threshold": calibration["threshold"] if cfg.threshold_rule == "density" else ema}
     return trainer, summary
