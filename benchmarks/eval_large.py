@@ -1,7 +1,7 @@
 """float32 against int8 on the larger synthetic set, with 95 % intervals (docs/eval.md, issue 17).
 
     python benchmarks/eval_large.py [--models gideon,alike-t] [--warps 3] [--seed 0] [--limit N]
-                                    [--calib DIR] [--held-out] [--no-int8] [--out DIR]
+                                    [--calib DIR] [--held-out] [--no-int8] [--observer minmax] [--out DIR]
 
 Data: every shared photo (../shared/images/calib, ../shared/images/train and the
 reference images ../shared/images/pairs/*/1.png: 104 photos), each giving an
@@ -10,7 +10,8 @@ seed 0); --held-out keeps only the photos the bundled Gideon never trained on
 (the pairs' references and the distillation's validation split, every 10th of
 train + calib in path order: 17 photos). int8: our PTQ calibrated on --calib
 (default ../shared/images/calib, the product default; those photos are also
-evaluated, as crops and changed copies) on our int8 interpreter. Threshold:
+evaluated, as crops and changed copies) on our int8 interpreter, with the
+--observer (default: quantize_model's default). Threshold:
 each model's default (Gideon: its metadata; alike-t: the per-sequence EMA).
 
 Writes one JSON per model (eval.evaluate's dict) to --out and prints per model the
@@ -46,6 +47,19 @@ def photo_sources(held_out: bool) -> list[Path]:
 
     photos, _, val = split_photos([SHARED / "images" / "train", SHARED / "images" / "calib"])
     return [photos[i] for i in val] + pairs
+
+
+def int8_source(model: Path, calib: str, observer: str | None):
+    """The calibration folder (eval's default quantization) or the (qgraph, params) of --observer."""
+    if observer is None:
+        return calib
+    from gideon_deploy.eval.int8 import _fold
+    from gideon_deploy.frontend import load_model
+    from gideon_deploy.quant import quantize_model
+
+    qgraph, params, _ = quantize_model(_fold(load_model(str(model))), calib, observer=observer, quiet=True,
+                                       with_qdq=False)
+    return qgraph, params
 
 
 def within(ci, bound: float = 2.0) -> str:
@@ -98,6 +112,7 @@ def main(argv=None) -> int:
     ap.add_argument("--calib", default=str(SHARED / "images" / "calib"))
     ap.add_argument("--held-out", action="store_true")
     ap.add_argument("--no-int8", action="store_true")
+    ap.add_argument("--observer", help="calibration observer of the int8 row (default: the product default)")
     ap.add_argument("--gideon", type=Path, help="another Gideon ONNX in place of the bundled one")
     ap.add_argument("--out", type=Path, default=Path("/tmp/gideon-eval-large"))
     args = ap.parse_args(argv)
@@ -108,10 +123,12 @@ def main(argv=None) -> int:
     results = {}
     for name in args.models.split(","):
         start = time.perf_counter()
-        res = evaluate(MODELS[name], data, int8=None if args.no_int8 else args.calib, orb=False,
+        int8 = None if args.no_int8 else int8_source(MODELS[name], args.calib, args.observer)
+        res = evaluate(MODELS[name], data, int8=int8, orb=False,
                        progress=lambda m, n=name: print(f"[{n}] {m}", file=sys.stderr, flush=True))
         res["wall_seconds"] = round(time.perf_counter() - start, 1)
-        tag = "held_out" if args.held_out else "all"
+        res["observer"] = args.observer or "default"
+        tag = ("held_out" if args.held_out else "all") + (f"_{args.observer}" if args.observer else "")
         (args.out / f"{name}_{tag}.json").write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
         results[name] = res
         print("\n".join(report(name, res)), flush=True)
