@@ -25,7 +25,17 @@ from gideon_deploy.eval.runners import OrtModel
 from gideon_deploy.paths import shared_dir
 from gideon_deploy.zoo.distill.diagnose import subcell_share, teacher_agreement
 
-from distill_ablation import synthetic_source  # the same links to pairs/*/1.png (benchmarks/ is on sys.path)
+
+
+def synthetic_source(work: Path, pairs: Path) -> Path:
+    """A folder of links NAME.png -> pairs/NAME/1.png (the pairs' reference images)."""
+    src = work / "synthetic_src"
+    src.mkdir(parents=True, exist_ok=True)
+    for d in sorted(p for p in pairs.iterdir() if p.is_dir()):
+        link = src / f"{d.name}.png"
+        if not link.exists():
+            link.symlink_to(d / "1.png")
+    return src
 
 
 def border_share(model: str, pairs: Path) -> float:
