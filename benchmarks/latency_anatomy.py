@@ -16,6 +16,18 @@ The second table lists the networks published.csv gives at ST Edge AI 2.0.0
 and at 3.0.0/4.0.0 (int8, on chip, same name, resolution and dataset): the
 measured gap in ms and as a ratio. It is the evidence that the 2.0.0 term is
 not one factor (docs/latency.md, "Why three families stay off").
+
+The third table (docs/latency.md, "Third round"): for every 2.0.0 row (and the
+4.0.0 twins of the check rows), the time
+the kept model lacks without its 2.x factor (measured minus the prediction at
+4.x rates: gap = t - sum of the epochs, factor 1), the same model with the
+weight streaming not overlapping compute (compute + flash instead of their max,
+the kept coefficients), the gap per hardware epoch,
+the Cortex-M55 epochs, and the gap put on the Transposes or on the Muls of two
+activations in Cortex-M55 cycles per element (gap x f_cpu / elements). The
+fourth: for the check-row networks, ST's published weight flash at 2.0.0 and
+at 4.0.0, the difference in bytes per output channel of our Conv layers, and
+the time that difference takes to stream from flash (cost.toml's us/KiB).
 """
 from __future__ import annotations
 
@@ -23,6 +35,7 @@ import argparse
 import csv
 import sys
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +44,8 @@ from gideon_deploy import pipeline
 from gideon_deploy.cost import clocks_of
 from gideon_deploy.cost.coeffs import load_coefficients
 from gideon_deploy.cost.epochs import group_epochs
-from gideon_deploy.cost.fit import EXCLUDED, run_fit
-from gideon_deploy.cost.model import epoch_cost
+from gideon_deploy.cost.fit import CHECK_ROWS, EXCLUDED, run_fit
+from gideon_deploy.cost.model import epoch_cost, estimate_features
 from gideon_deploy.target import load_target
 from latency_variants import published_weight_bytes   # the script beside this one
 
@@ -125,6 +138,48 @@ def version_pairs(bench: Path) -> list[list[str]]:
     return out
 
 
+def gap_2x(bench: Path) -> list[list[str]]:
+    """Per 2.0.0 row (and check-row twin): the kept model's missing time at 4.x rates and where it could sit (module docstring)."""
+    target = load_target("stm32n6")
+    coeffs, clocks = load_coefficients(target), clocks_of(target, "dk-overdrive")
+    out = []
+    for r in pipeline.benchmark_rows(bench):
+        if not (r.tool_version.startswith("2.0") or r.name in CHECK_ROWS) or r.name in EXCLUDED:
+            continue
+        gap = r.measured_ms - estimate_features(list(r.features), coeffs, clocks, "gap", "4").latency_ms
+        serial = sum(epoch_cost(replace(f, flash_bytes=0, psram_bytes=0), coeffs, clocks).time_us
+                     + (f.flash_bytes * coeffs.flash_us_per_kib + f.psram_bytes * coeffs.psram_us_per_kib) / 1024
+                     if f.engine == "npu" else epoch_cost(f, coeffs, clocks).time_us for f in r.features) / 1000
+        epochs = sum(f.splits for f in r.features if f.engine == "npu")
+        transposed = sum(f.out_elements for f in r.features if f.kind == "Transpose")
+        muls = sum(f.in_elements for f in r.features if f.kind == "Mul" and f.in_elements > f.out_elements)
+        per = [f"{gap * 1000 * clocks.cpu_mhz / n:.1f}" if n else "-" for n in (transposed, muls)]
+        out.append([r.name, r.tool_version, f"{r.measured_ms:.2f}", f"{r.measured_ms - gap:.2f}", f"{gap:+.2f}",
+                    f"{r.measured_ms / (r.measured_ms - gap):.2f}", f"{serial:.2f}",
+                    f"{100 * (serial - r.measured_ms) / r.measured_ms:+.1f}", str(epochs), f"{1000 * gap / epochs:.1f}",
+                    str(sum(f.engine == "cpu" for f in r.features)), str(transposed), per[0], str(muls), per[1]])
+    return out
+
+
+def image_per_channel(bench: Path) -> list[list[str]]:
+    """The check-row networks: ST's weight flash at 2.0.0 and 4.0.0 and the difference per output channel."""
+    target = load_target("stm32n6")
+    flash_us_per_kib = load_coefficients(target).flash_us_per_kib
+    later = published_weight_bytes(bench)
+    out = []
+    with open(bench / "published.csv", newline="") as f:
+        for rec in csv.DictReader(f):
+            for name, key in sorted(CHECK_ROWS.items()):
+                if (rec["variant_file"], rec["dataset"]) != key or not rec["stedgeai_version"].startswith("2.0"):
+                    continue
+                graph = pipeline.load_int8(bench / "models" / f"{name}.onnx")[0]
+                channels = sum(graph.tensors[op.inputs[1]].shape[0] for op in graph.ops if op.kind == "Conv")
+                extra = float(rec["weights_flash_kib"]) * 1024 - later[name]
+                out.append([name, rec["weights_flash_kib"], f"{later[name] / 1024:.2f}", f"{extra / 1024:.1f}",
+                            str(channels), f"{extra / channels:.1f}", f"{extra / 1024 * flash_us_per_kib / 1000:.2f}"])
+    return out
+
+
 def markdown(head: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" if i == 0 else "---:" for i in range(len(head))) + "|"]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
@@ -141,6 +196,14 @@ def main() -> int:
     print()
     print(markdown(["network", "input", "dataset", "2.0.0 ms", "later ms", "later tool", "gap ms", "ratio"],
                    version_pairs(args.bench)))
+    print()
+    print(markdown(["row (2.0.0, and the check rows' 4.0.0 twins)", "tool", "measured ms", "kept model at 4.x ms", "gap ms", "ratio",
+                    "streaming not overlapped ms", "its error %", "HW epochs",
+                    "gap per HW epoch us", "Cortex-M55 epochs", "Transpose elements", "gap cycles per Transpose element",
+                    "Mul (two activations) elements", "gap cycles per Mul element"], gap_2x(args.bench)))
+    print()
+    print(markdown(["network", "weight flash 2.0.0 KiB", "weight flash 4.0.0 KiB", "difference KiB",
+                    "output channels (Conv)", "bytes per channel", "ms to stream"], image_per_channel(args.bench)))
     return 0
 
 

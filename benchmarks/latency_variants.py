@@ -45,6 +45,22 @@ epoch: the line setup, STM32N6.md's line buffer), row2_us (the same, extra at
 "v: ..." have no factor; "factor+..." keep the 2.x factor and add the terms;
 "factor+cpu, checks not fitted" and "factor+cpu scale" leave the check rows out;
 "factor+rows+cpu, ridge 0.001" and "..., no ridge" weaken the ridge.
+
+Third round (docs/latency.md, "Third round"), the "tall..." variants and the 2.0.0 software ones:
+- tall:     a kernel taller than 3 rows is ceil(kh/3) hardware epochs at 2.x, each streaming
+            the whole output (single_layer.csv: the 7x7 layer at 2.2.0 ran 3 epochs of
+            0.149..0.169 ms for 131072 outputs each), one epoch at 4.x (the 5x5 layer at
+            4.0.0: 1 epoch, 0.161 ms); the 2.x factor as in the kept model
+- "factor 2.0", "2.0 ...": the version terms apply to the 2.0.x rows only (the 2.2.0 layer's
+            per-epoch times are 4.0.0's output rate)
+- inference: add2, a fitted fixed cost per inference at 2.0.0 (the MobileNet pairs: +0.46..0.60 ms)
+- image:    a 2.0.0 row streams ST's published weight image of its row (models.csv, and
+            published.csv for the check rows), the bytes above our int8 weights+biases shared
+            over the convolution epochs by output channel (27..30 bytes per output channel in the
+            MobileNet pairs)
+- controller: program2 as in "no controller"
+- software: 2.0.0 runs every Transpose (the SSD heads' NHWC reshapes) and every Mul of two
+            activations (squeeze-excite) on the Cortex-M55 at sw2 fitted cycles per element
 """
 from __future__ import annotations
 
@@ -60,7 +76,7 @@ import numpy as np
 from gideon_deploy import pipeline
 from gideon_deploy.cost import clocks_of
 from gideon_deploy.cost.epochs import group_epochs
-from gideon_deploy.cost.fit import CLASSES, EXCLUDED, PARAMS, _arrays, held_out, nelder_mead, with_coefficients
+from gideon_deploy.cost.fit import CHECK_ROWS, CLASSES, EXCLUDED, PARAMS, _arrays, held_out, nelder_mead, with_coefficients
 from gideon_deploy.cost.fit_report import family
 from gideon_deploy.target import load_target
 
@@ -73,7 +89,8 @@ EXTRA = {"overhead2": (20.0, 0.5, 200.0), "add2": (0.3, 0.01, 3.0), "program2": 
          "row2_us": (0.1, 0.001, 5.0),     # us per output row at 2.x on top of row_us
          "cpu_over": (5.0, 0.5, 200.0),    # us per Cortex-M55 epoch (cost.toml's 5 us fitted instead)
          "cpu_over2": (20.0, 0.5, 400.0),  # us per Cortex-M55 epoch at 2.x
-         "cpu_scale": (1.0, 0.2, 5.0)}     # times the Cortex-M55 cycles of cost.toml
+         "cpu_scale": (1.0, 0.2, 5.0),     # times the Cortex-M55 cycles of cost.toml
+         "sw2": (20.0, 1.0, 400.0)}        # Cortex-M55 cycles per element of 2.0.0's software layout/broadcast ops     # times the Cortex-M55 cycles of cost.toml
 REPORTED = ("st_efficientnet_lc_v1_128_tfs_food101", "st_fdmobilenet_v1_128_tfs_food101",
             "st_ssd_mobilenet_v1_025_224_cocoperson", "st_yolox_nano_d100_w025_480_stperson")
 
@@ -89,6 +106,8 @@ class Variant:
     fit_checks: bool = False
     transform: str | None = None   # how the rows' features change (rows_for)
     stream_starts: tuple[float, ...] = (2.0,)
+    version_prefix: str = "2"      # the rows the 2.x terms apply to ("2.0": ST Edge AI 2.0.x only)
+    serial: bool = False           # at 2.x weight streaming does not overlap compute: compute + memory
 
 
 VARIANTS = (
@@ -123,6 +142,33 @@ VARIANTS = (
     Variant("factor+rows+cpu, no ridge", fit_checks=True, extras=("row_us", "cpu_over", "cpu_over2", "cpu_scale")),
     Variant("factor+all", fit_checks=True,
             extras=("overhead2", "add2", "add4", "row_us", "cpu_over", "cpu_over2", "cpu_scale"), ridge=0.01),
+    # third round (docs/latency.md, "Third round"): tall kernels per tool version, the 2.x terms on 2.0.x only,
+    # the additive 2.0.0 offset the same-network pairs show, and 2.0.0's published weight image streamed
+    Variant("tall", transform="tall"),
+    Variant("tall, factor 2.0", transform="tall", version_prefix="2.0"),
+    Variant("tall, 2.0 inference", factor=False, fit_checks=True, transform="tall", version_prefix="2.0",
+            extras=("add2",), ridge=0.01),
+    Variant("tall, 2.0 image+inference", factor=False, fit_checks=True, transform="tall+image2",
+            version_prefix="2.0", extras=("add2",), ridge=0.01),
+    Variant("tall, factor 2.0+inference", fit_checks=True, transform="tall", version_prefix="2.0",
+            extras=("add2",), ridge=0.01),
+    Variant("tall, factor 2.0+image", transform="tall+image2", version_prefix="2.0"),
+    Variant("tall, factor 2.0+image+inference", fit_checks=True, transform="tall+image2", version_prefix="2.0",
+            extras=("add2",), ridge=0.01),
+    Variant("tall, 2.0 software+inference", factor=False, fit_checks=True, transform="tall+sw2",
+            version_prefix="2.0", extras=("add2", "sw2"), ridge=0.01),
+    Variant("tall, factor 2.0+software+inference", fit_checks=True, transform="tall+sw2",
+            version_prefix="2.0", extras=("add2", "sw2"), ridge=0.01),
+    Variant("2.0 software+inference", factor=False, fit_checks=True, transform="sw2",
+            version_prefix="2.0", extras=("add2", "sw2"), ridge=0.01),
+    Variant("factor 2.0+software", transform="sw2", version_prefix="2.0", extras=("sw2",), ridge=0.01),
+    Variant("serial", serial=True),
+    Variant("tall, serial 2.0", transform="tall", version_prefix="2.0", serial=True),
+    Variant("tall, serial 2.0, checks fitted", transform="tall", version_prefix="2.0", serial=True, fit_checks=True),
+    Variant("tall, serial 2.0, no factor", factor=False, transform="tall", version_prefix="2.0", serial=True),
+    Variant("tall, serial 2.0+image", transform="tall+image2", version_prefix="2.0", serial=True),
+    Variant("tall, 2.0 image+inference+controller", factor=False, fit_checks=True, transform="tall+image2",
+            version_prefix="2.0", extras=("add2", "program2"), ridge=0.01),
 )
 
 
@@ -170,8 +216,66 @@ def published_weight_bytes(bench: Path) -> dict[str, float]:
         return {rec["name"]: float(rec["weights_flash_kib"]) * 1024 for rec in csv.DictReader(f)}
 
 
+def published_image_2(bench: Path) -> dict[str, float]:
+    """ST's weight-flash figure (bytes) of every 2.0.0 row: models.csv's 2.0.0 networks and the check rows."""
+    out = {name: b for name, b in published_weight_bytes(bench).items()}
+    with open(bench / "published.csv", newline="") as f:
+        for rec in csv.DictReader(f):
+            for name, key in CHECK_ROWS.items():
+                if (rec["variant_file"], rec["dataset"]) == key and rec["stedgeai_version"].startswith("2.0"):
+                    out[f"{name} @ {rec['stedgeai_version']}"] = float(rec["weights_flash_kib"]) * 1024
+    return out
+
+
+def _tall(row, graph):
+    """Kernels taller than 3 rows: ceil(kh/3) epochs at 2.x, each streaming the whole output
+    (single_layer.csv, 7x7 at 2.2.0: 3 epochs of 0.149..0.169 ms for 131072 outputs each);
+    one epoch at 4.x (the 5x5 layer at 4.0.0: 1 epoch, 0.161 ms, the time of a 3x3)."""
+    v2 = row.tool_version.startswith("2")
+    feats = [(replace(f, out_elements=f.out_elements * f.splits) if v2 else replace(f, splits=1))
+             if f.engine == "npu" and f.splits > 1 else f for f in row.features]
+    return replace(row, features=tuple(feats))
+
+
+def _image2(row, graph, image: float):
+    """A 2.0.0 row streams ST's published weight image: the bytes above our int8 weights+biases
+    shared over the convolution epochs by output channel (per-channel data: the MobileNet pairs
+    differ by 27..30 bytes per output channel between 2.0.0 and 4.0.0)."""
+    ours = sum(f.flash_bytes for f in row.features)
+    couts = [graph.tensors[e.ops[0].inputs[1]].shape[0] if e.engine == "npu" and e.ops[0].kind in ("Conv", "Gemm")
+             else 0 for e in group_epochs(graph)]
+    extra, total = max(0.0, image - ours), sum(couts)
+    feats = [replace(f, flash_bytes=int(round(f.flash_bytes + extra * c / total))) if c else f
+             for f, c in zip(row.features, couts)]
+    return replace(row, features=tuple(feats))
+
+
+def _software2(row):
+    """2.0.0 runs the layout changes (Transpose: the NHWC box/score reshapes of the SSD heads) and the
+    broadcast Mul of two activations (squeeze-excite) as Cortex-M55 epochs, at the fitted cycles sw2."""
+    feats = [replace(f, engine="cpu", op_class="cpu", kind="SW2")
+             if f.engine == "npu" and (f.kind == "Transpose" or (f.kind == "Mul" and f.in_elements > f.out_elements))
+             else f for f in row.features]
+    return replace(row, features=tuple(feats))
+
+
 def rows_for(rows, transform: str | None, bench: Path):
     if transform is None:
+        return rows
+    if "+" in transform or transform in ("tall", "image2", "sw2"):
+        graphs, image = {}, published_image_2(bench)
+        for part in transform.split("+"):
+            out = []
+            for r in rows:
+                g = graphs.setdefault(r.onnx, pipeline.load_int8(r.onnx)[0]) if part in ("tall", "image2") else None
+                if part == "tall":
+                    r = _tall(r, g)
+                elif part == "image2" and r.tool_version.startswith("2.0") and r.name in image:
+                    r = _image2(r, g, image[r.name])
+                elif part == "sw2" and r.tool_version.startswith("2.0"):
+                    r = _software2(r)
+                out.append(r)
+            rows = rows_for(out, None if part in ("tall", "image2", "sw2") else part, bench)
         return rows
     published = published_weight_bytes(bench)
     out, graphs = [], {}
@@ -209,10 +313,13 @@ class Model:
         self.lo, self.hi = np.log([p[2] for p in self.params]), np.log([p[3] for p in self.params])
         self.a = _arrays(rows, base, clocks)
         self.v20 = np.array([r.tool_version.startswith("2.0") for r in rows])
+        self.a = replace(self.a, version2=np.array([r.tool_version.startswith(v.version_prefix) for r in rows]))
         self.rows_out = np.array([h for r in rows for f, h in zip(r.features, OUT_ROWS[r.onnx])
                                   if f.engine == "npu"], float)
         self.cpu_cycles_us = np.array([sum(_cpu_cycles(f, base) for f in r.features) for r in rows]) / clocks.cpu_mhz
         self.cpu_epochs = np.array([sum(f.engine == "cpu" for f in r.features) for r in rows], float)
+        self.sw2_elems = np.array([sum(max(f.out_elements, f.in_elements) for f in r.features if f.kind == "SW2")
+                                   for r in rows], float)
         self.z0 = np.log([p[1] for p in self.params])
         self.ridged = np.array([p[0] in v.extras for p in self.params])
 
@@ -227,7 +334,10 @@ class Model:
         mac = np.where(a.macs > 0, a.macs / (c.peak_macs_per_cycle * eff), 0.0)
         compute = np.maximum(np.maximum(mac, a.elems / rate), a.ins / c.in_elems_per_cycle) / self.clocks.npu_mhz
         per_epoch = np.where(a.version2[a.row], vals.get("overhead2", c.epoch_overhead_us), c.epoch_overhead_us)
-        t = np.maximum(compute, a.memory_us) + a.splits * per_epoch
+        overlap = np.maximum(compute, a.memory_us)
+        if self.v.serial:
+            overlap = np.where(a.version2[a.row], compute + a.memory_us, overlap)
+        t = overlap + a.splits * per_epoch
         if "program2" in vals:      # the CPU programs each epoch while the NPU runs the previous one
             t = np.where(self.v20[a.row], np.maximum(t, a.splits * vals["program2"]), t)
         v2 = a.version2[a.row]
@@ -236,6 +346,8 @@ class Model:
         if "cpu_over" in vals or "cpu_scale" in vals or "cpu_over2" in vals:
             over = np.where(a.version2, vals.get("cpu_over2", 0.0), 0.0) + vals.get("cpu_over", self.base.cpu_epoch_overhead_us)
             cpu = self.cpu_cycles_us * vals.get("cpu_scale", 1.0) + self.cpu_epochs * over
+        if "sw2" in vals:           # on top of the default cycles the SW2 epochs already cost in cpu
+            cpu = cpu + self.sw2_elems * (vals["sw2"] - self.base.cpu_cycles_per_element["default"]) / self.clocks.cpu_mhz
         total = (np.bincount(a.row, weights=t, minlength=len(a.cpu_us)) + cpu) / 1000.0
         factor = vals.get("tool_version_factor.2", 1.0)
         return np.where(a.version2, total * factor + vals.get("add2", 0.0) + self.v.add_ms,
