@@ -18,7 +18,8 @@ discusses, how many families (fit_report.family) are biased by more than
 values of the fit on all rows. The variants (docs/latency.md, "What separates the
 ST Edge AI 2.x rows" and "Why three families stay off"):
 
-- factor:         2.x times a fitted factor (the kept model; reproduces fit-latency)
+- factor:         2.x times a fitted factor, one input rate for all epochs (the kept model until
+                  the third round)
 - overhead:       2.x with its own fitted fixed cost per hardware epoch, no factor
 - add fitted:     2.x plus a fitted constant per inference, no factor
 - add pairs:      2.x plus 0.534 ms, the mean gap of published.csv's 7 ImageNet and food-101 MobileNet
@@ -61,6 +62,12 @@ Third round (docs/latency.md, "Third round"), the "tall..." variants and the 2.0
 - controller: program2 as in "no controller"
 - software: 2.0.0 runs every Transpose (the SSD heads' NHWC reshapes) and every Mul of two
             activations (squeeze-excite) on the Cortex-M55 at sw2 fitted cycles per element
+- serial:   at 2.x an epoch costs compute + flash streaming (no overlap), not their max
+- pool input: pool epochs read their input at pool_in elements per cycle (fitted, ridge 0.01
+            toward 1 per cycle; "0.95": fixed at the 1x1 layer's measured pool epoch, 131072
+            inputs in 0.138 ms); "factor+pool input" is the kept model (reproduces fit-latency)
+- runtime:  add4s, a fitted fixed cost per inference at every version (ST's note on the
+            depthwise layer: 54 % of its 31 us is fixed software control)
 """
 from __future__ import annotations
 
@@ -90,7 +97,9 @@ EXTRA = {"overhead2": (20.0, 0.5, 200.0), "add2": (0.3, 0.01, 3.0), "program2": 
          "cpu_over": (5.0, 0.5, 200.0),    # us per Cortex-M55 epoch (cost.toml's 5 us fitted instead)
          "cpu_over2": (20.0, 0.5, 400.0),  # us per Cortex-M55 epoch at 2.x
          "cpu_scale": (1.0, 0.2, 5.0),     # times the Cortex-M55 cycles of cost.toml
-         "sw2": (20.0, 1.0, 400.0)}        # Cortex-M55 cycles per element of 2.0.0's software layout/broadcast ops     # times the Cortex-M55 cycles of cost.toml
+         "sw2": (20.0, 1.0, 400.0),
+         "pool_in": (1.0, 0.05, 64.0),     # input elements per cycle of a pool epoch that reads its input
+         "add4s": (0.017, 0.001, 0.2)}     # ms per inference at every version (ST's note: 54 % of 31 us)        # Cortex-M55 cycles per element of 2.0.0's software layout/broadcast ops     # times the Cortex-M55 cycles of cost.toml
 REPORTED = ("st_efficientnet_lc_v1_128_tfs_food101", "st_fdmobilenet_v1_128_tfs_food101",
             "st_ssd_mobilenet_v1_025_224_cocoperson", "st_yolox_nano_d100_w025_480_stperson")
 
@@ -108,6 +117,7 @@ class Variant:
     stream_starts: tuple[float, ...] = (2.0,)
     version_prefix: str = "2"      # the rows the 2.x terms apply to ("2.0": ST Edge AI 2.0.x only)
     serial: bool = False           # at 2.x weight streaming does not overlap compute: compute + memory
+    pool_in: float | None = None   # a fixed input rate of pool epochs (elements per cycle), not fitted
 
 
 VARIANTS = (
@@ -167,6 +177,17 @@ VARIANTS = (
     Variant("tall, serial 2.0, checks fitted", transform="tall", version_prefix="2.0", serial=True, fit_checks=True),
     Variant("tall, serial 2.0, no factor", factor=False, transform="tall", version_prefix="2.0", serial=True),
     Variant("tall, serial 2.0+image", transform="tall+image2", version_prefix="2.0", serial=True),
+    Variant("factor+pool input", extras=("pool_in",), ridge=0.01),
+    Variant("factor+pool input, no ridge", extras=("pool_in",)),
+    Variant("tall, factor 2.0+pool input", transform="tall", version_prefix="2.0", extras=("pool_in",)),
+    Variant("serial+pool input", serial=True, extras=("pool_in",)),
+    Variant("factor+pool input, check rows fitted", fit_checks=True, extras=("pool_in",)),
+    Variant("factor+pool input 0.95", pool_in=0.95),
+    Variant("factor+pool input, 4 starts", extras=("pool_in",), ridge=0.01, stream_starts=(0.6, 2.0, 8.0, 30.0)),
+    Variant("factor+runtime", extras=("add4s",), ridge=0.01),
+    Variant("factor+pool input+runtime", extras=("pool_in", "add4s"), ridge=0.01),
+    Variant("tall, factor 2.0+pool input+runtime", transform="tall", version_prefix="2.0",
+            extras=("pool_in", "add4s"), ridge=0.01),
     Variant("tall, 2.0 image+inference+controller", factor=False, fit_checks=True, transform="tall+image2",
             version_prefix="2.0", extras=("add2", "program2"), ridge=0.01),
 )
@@ -306,7 +327,9 @@ class Model:
 
     def __init__(self, rows, base, clocks, v: Variant):
         self.v, self.base, self.clocks = v, base, clocks
-        self.params = [p for p in PARAMS if v.factor or p[0] != "tool_version_factor.2"]
+        # the pool input rate is the variants' "pool_in" term (the kept model's since the third round)
+        self.params = [p for p in PARAMS if (v.factor or p[0] != "tool_version_factor.2")
+                       and p[0] != "pool_in_elems_per_cycle"]
         for name in ((v.extra,) if v.extra else ()) + v.extras:
             self.params.append((name,) + EXTRA[name])
         self.names = [p[0] for p in self.params]
@@ -332,7 +355,8 @@ class Model:
         eff = np.array([c.mac_efficiency.get(k, 1.0) for k in CLASSES])[a.cls]
         rate = np.array([c.out_elems_per_cycle[k] for k in CLASSES])[a.cls]
         mac = np.where(a.macs > 0, a.macs / (c.peak_macs_per_cycle * eff), 0.0)
-        compute = np.maximum(np.maximum(mac, a.elems / rate), a.ins / c.in_elems_per_cycle) / self.clocks.npu_mhz
+        in_rate = np.where(a.cls == CLASSES.index("pool"), vals.get("pool_in", self.v.pool_in or c.in_elems_per_cycle), c.in_elems_per_cycle)
+        compute = np.maximum(np.maximum(mac, a.elems / rate), a.ins / in_rate) / self.clocks.npu_mhz
         per_epoch = np.where(a.version2[a.row], vals.get("overhead2", c.epoch_overhead_us), c.epoch_overhead_us)
         overlap = np.maximum(compute, a.memory_us)
         if self.v.serial:
@@ -351,7 +375,7 @@ class Model:
         total = (np.bincount(a.row, weights=t, minlength=len(a.cpu_us)) + cpu) / 1000.0
         factor = vals.get("tool_version_factor.2", 1.0)
         return np.where(a.version2, total * factor + vals.get("add2", 0.0) + self.v.add_ms,
-                        total + vals.get("add4", 0.0))
+                        total + vals.get("add4", 0.0)) + vals.get("add4s", 0.0)
 
     def fit(self, measured: np.ndarray):
         def f(z):

@@ -106,7 +106,7 @@ def benchmark_rows(bench_dir: Path) -> list[Row]:
 def latency_fit_start(target: Target) -> Coefficients:
     """The coefficients the latency fit starts from: the fixed ones and a neutral guess for the fitted."""
     fixed, fixed_path = load_fixed(target)
-    start = {"fitted": {"epoch_overhead_us": 20.0, "in_elems_per_cycle": 2.0,
+    start = {"fitted": {"epoch_overhead_us": 20.0, "in_elems_per_cycle": 2.0, "pool_in_elems_per_cycle": 1.0,
                         "mac_efficiency": {"conv3x3": 0.3, "conv1x1": 0.2, "depthwise": 0.03, "strided": 0.2},
                         "out_elems_per_cycle": {"conv": 1.0, "stream": 2.0},
                         "tool_version_factor": {"2": 1.05, "4": 1.0}}}

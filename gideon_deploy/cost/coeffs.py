@@ -47,6 +47,7 @@ def coefficients_from(fixed: dict, fitted: dict, fixed_path: Path, fitted_path: 
         out_elems_per_cycle={**{k: float(rates["conv"]) for k in CONV_CLASSES},
                              **{k: float(rates["stream"]) for k in STREAM_CLASSES}},
         in_elems_per_cycle=_get(fitted, "fitted.in_elems_per_cycle", fitted_path),
+        pool_in_elems_per_cycle=_get(fitted, "fitted.pool_in_elems_per_cycle", fitted_path),
         epoch_overhead_us=_get(fitted, "fitted.epoch_overhead_us", fitted_path),
         reference_npu_mhz=_get(fixed, "npu.reference_npu_mhz", fixed_path),
         flash_us_per_kib=_get(fixed, "memory.flash_us_per_kib", fixed_path),

@@ -5,12 +5,15 @@ the 8 single-layer networks of single_layer.csv, each with its QDQ ONNX file and
 its measured inference time. Free parameters (fitted in log space, so every
 one stays positive): the MAC efficiency of the four convolution classes, the
 output-element throughput of convolution epochs and of streaming epochs
-(pool/element-wise), the fixed cost per hardware epoch, and a speed factor for
-rows measured with ST Edge AI 2.x (the README: 4.0.0 is 3..10% faster).
+(pool/element-wise), the input-element throughput of all epochs and of pool
+epochs (the pooling unit reading its input), the fixed cost per hardware
+epoch, and a speed factor for rows measured with ST Edge AI 2.x (the README:
+4.0.0 is 3..10% faster).
 Everything else is fixed in cost.toml with its source.
 
 Objective: mean squared log ratio of predicted to measured time (a relative
-error, so small and large networks weigh alike), minimised by Nelder-Mead
+error, so small and large networks weigh alike), plus the priors of PRIORS
+(weight x squared log distance from a sourced value), minimised by Nelder-Mead
 from several deterministic starting points. Honesty about over-fitting: the
 fit is repeated with every third zoo model (sorted by name) held back and the
 error on those rows is reported, and a leave-one-out pass predicts every row
@@ -45,7 +48,14 @@ PARAMS = (  # name, start, lower, upper
     ("in_elems_per_cycle", 2.0, 0.05, 64.0),
     ("epoch_overhead_us", 20.0, 0.5, 200.0),
     ("tool_version_factor.2", 1.05, 0.7, 1.5),
+    ("pool_in_elems_per_cycle", 1.0, 0.05, 64.0),
 )
+
+# Priors, added to the objective as weight * log(value / centre)^2 (a soft pull, not a bound):
+# the pooling unit's input rate is set by few rows (the 1x1 single layer's pool epoch and
+# EfficientNet-LC's global pools), so it is pulled toward 1 element per cycle, the streaming
+# rate of ST's single-layer runs (../shared/design/STM32N6.md, "Published performance").
+PRIORS = {"pool_in_elems_per_cycle": (1.0, 0.01)}
 
 
 # Rows reported in the table but kept out of every fit, with the reason.
@@ -106,6 +116,7 @@ def with_coefficients(base: Coefficients, x: np.ndarray) -> Coefficients:
     versions = dict(base.tool_version_factor, **{"2": values["tool_version_factor.2"], "4": 1.0})
     return replace(base, mac_efficiency=eff, out_elems_per_cycle=rates,
                    in_elems_per_cycle=values["in_elems_per_cycle"],
+                   pool_in_elems_per_cycle=values["pool_in_elems_per_cycle"],
                    epoch_overhead_us=values["epoch_overhead_us"], tool_version_factor=versions)
 
 
@@ -154,7 +165,8 @@ def predict_fast(a: _Arrays, c: Coefficients, clocks: Clocks) -> np.ndarray:
     eff = np.array([c.mac_efficiency.get(k, 1.0) for k in CLASSES])[a.cls]
     rate = np.array([c.out_elems_per_cycle[k] for k in CLASSES])[a.cls]
     mac_cycles = np.where(a.macs > 0, a.macs / (c.peak_macs_per_cycle * eff), 0.0)
-    compute_us = np.maximum(np.maximum(mac_cycles, a.elems / rate), a.ins / c.in_elems_per_cycle) / clocks.npu_mhz
+    in_rate = np.array([c.in_rate(k) for k in CLASSES])[a.cls]
+    compute_us = np.maximum(np.maximum(mac_cycles, a.elems / rate), a.ins / in_rate) / clocks.npu_mhz
     overhead_us = a.splits * c.epoch_overhead_us * c.reference_npu_mhz / clocks.npu_mhz
     t = np.maximum(compute_us, a.memory_us) + overhead_us
     total = np.bincount(a.row, weights=t, minlength=len(a.cpu_us)) + a.cpu_us
@@ -167,12 +179,15 @@ def _objective(rows: list[Row], base: Coefficients, clocks: Clocks):
     hi = np.log([p[3] for p in PARAMS])
     measured = np.array([r.measured_ms for r in rows])
     arrays = _arrays(rows, base, clocks)
+    centre = np.log([PRIORS.get(p[0], (p[1], 0.0))[0] for p in PARAMS])
+    weight = np.array([PRIORS.get(p[0], (p[1], 0.0))[1] for p in PARAMS])
 
     def f(z: np.ndarray) -> float:
         x = np.exp(np.clip(z, lo, hi))
         pred = predict_fast(arrays, with_coefficients(base, x), clocks)
         penalty = float(np.sum((z - np.clip(z, lo, hi)) ** 2))
-        return float(np.mean(np.log(pred / measured) ** 2)) + penalty
+        prior = float(np.sum(weight * (z - centre) ** 2))
+        return float(np.mean(np.log(pred / measured) ** 2)) + penalty + prior
     return f, lo, hi
 
 

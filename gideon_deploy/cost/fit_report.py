@@ -68,6 +68,7 @@ def render_fit_toml(report: FitReport) -> str:
         "[fitted]",
         f"epoch_overhead_us = {c.epoch_overhead_us:.4f}",
         f"in_elems_per_cycle = {c.in_elems_per_cycle:.5f}",
+        f"pool_in_elems_per_cycle = {c.pool_in_elems_per_cycle:.5f}",
         "",
         "[fitted.mac_efficiency]",
     ]

@@ -11,6 +11,9 @@ weight bytes W_e and bytes A_e moved to or from external RAM:
 P is the peak MAC/cycle of the four convolution accelerators, eff the fitted
 efficiency of the op class, rate the fitted output-element throughput and
 in_rate the fitted input-element throughput (I_e: elements the epoch reads).
+A pool epoch (a pool that reads its input from memory, not fused behind a
+convolution) has its own in_rate, the pooling unit's: single_layer.csv's 1x1
+layer runs its global pool as a second epoch, 131072 inputs in 0.138 ms.
 O_e is the largest output of the epoch's ops: a convolution fused with a pool
 streams the convolution's whole output through the pooling unit, so the
 convolution's output rate bounds the epoch, not the pool's smaller output
@@ -56,7 +59,14 @@ class Coefficients:
     tool_version_factor: dict[str, float]
     power_current_ma: float
     power_voltage_v: float
+    pool_in_elems_per_cycle: float | None = None   # input rate of pool epochs; None: in_elems_per_cycle
     sources: dict[str, str] = field(default_factory=dict)
+
+    def in_rate(self, op_class: str) -> float:
+        """Input elements per NPU cycle of an epoch of ``op_class`` (the module docstring)."""
+        if op_class == "pool" and self.pool_in_elems_per_cycle is not None:
+            return self.pool_in_elems_per_cycle
+        return self.in_elems_per_cycle
 
     @property
     def power_mw(self) -> float:
@@ -210,7 +220,7 @@ def epoch_cost(f: EpochFeatures, c: Coefficients, clocks: Clocks, version_factor
     cls = f.op_class
     mac_cycles = f.macs / (c.peak_macs_per_cycle * c.mac_efficiency.get(cls, 1.0)) if f.macs else 0.0
     compute_cycles = max(mac_cycles, f.out_elements / c.out_elems_per_cycle[cls],
-                         f.in_elements / c.in_elems_per_cycle)
+                         f.in_elements / c.in_rate(cls))
     compute_us = compute_cycles / clocks.npu_mhz
     memory_us = f.flash_bytes * c.flash_us_per_kib / 1024 + f.psram_bytes * c.psram_us_per_kib / 1024
     overhead_us = f.splits * c.epoch_overhead_us * c.reference_npu_mhz / clocks.npu_mhz

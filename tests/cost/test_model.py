@@ -146,3 +146,24 @@ def test_depthwise_uses_its_own_efficiency():
     macs = 64 * 32 * 32 * 9
     assert est.layers[0].macs == macs
     assert est.layers[0].cycles == round(max(macs / (288 * 0.05), 64 * 32 * 32 / 1.0))
+
+
+def test_pool_epochs_read_at_the_pooling_units_input_rate():
+    """A pool that reads its input from memory is bound by pool_in_elems_per_cycle, other epochs
+    by in_elems_per_cycle; a pool fused behind a 3x3 convolution streams from it and pays neither."""
+    from dataclasses import replace
+
+    tensors = {"a": Tensor("a", (1, 32, 64, 64)), "b": Tensor("b", (1, 32, 64, 64)),
+               "s": Tensor("s", (1, 32, 64, 64)), "p": Tensor("p", (1, 32, 1, 1))}
+    ops = (Op("Add", "add", ("a", "b"), ("s",)), Op("GlobalAveragePool", "gap", ("s",), ("p",)))
+    g = Graph(tensors, ops, ("a", "b"), ("p",))
+    slow_pool = replace(COEFFS, pool_in_elems_per_cycle=0.5)
+    add, gap = estimate_graph(g, slow_pool, OVERDRIVE, "x").layers
+    assert (add.cycles, gap.cycles) == (65536, 2 * 131072)   # Add: 131072 outputs at 2/cycle; pool: 131072 inputs at 0.5
+    same = estimate_graph(g, COEFFS, OVERDRIVE, "x").layers   # None: the pool reads at the shared 64/cycle
+    assert (same[0].cycles, same[1].cycles) == (65536, 2048)
+    conv = conv_graph(cin=3, cout=16, hw=64)
+    fused = conv.replace(tensors={**conv.tensors, "p": Tensor("p", (1, 16, 1, 1))},
+                         ops=conv.ops + (Op("GlobalAveragePool", "gap", ("y",), ("p",)),), outputs=("p",))
+    (epoch,) = estimate_graph(fused, slow_pool, OVERDRIVE, "x", view=MemoryView(flash_weights=frozenset())).layers
+    assert epoch.cycles == 16 * 64 * 64   # the conv's output rate, not 65536 pool inputs at 0.5/cycle
