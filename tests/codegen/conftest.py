@@ -16,17 +16,18 @@ TINY = "tiny"   # the C name (--name) of the tiny builds
 
 def tiny_build(out, tile: str = "off", threshold="0.005", h: int = 16, w: int = 24, model=None,
                kernels: str = "portable", cmsis_nn=None, name: str = TINY, arena: str = "static",
-               weights_in_sram: bool = False, share_io: bool = False):
+               weights_in_sram: bool = False, share_io: bool = False, target=None):
     """Generate the tiny model (deterministic: fixed seeds; or ``model``, an ONNX proto) into ``out`` as
     `compile` would (Softmax inputs cut as quant.quantize_model does; ``kernels="cmsis-nn"`` with the
-    CMSIS-NN folder ``cmsis_nn``; ``name``, ``arena``, ``weights_in_sram``, ``share_io`` as compile's options)."""
+    CMSIS-NN folder ``cmsis_nn``; ``name``, ``arena``, ``weights_in_sram``, ``share_io`` as compile's options;
+    ``target``: a Target object instead of stm32n6's)."""
     from gideon_deploy.codegen.backend import select_backend
     from gideon_deploy.codegen.compile import write_build
     from gideon_deploy.codegen.dropin import DropIn
 
     graph = fold_model(load_proto(tiny_onnx(h=h, w=w) if model is None else model))
     qgraph, params = quantize_for_test(graph, softmax_cut=True)
-    target = load_target("stm32n6")
+    target = target or load_target("stm32n6")
     backend = select_backend(kernels, target, cmsis_nn and str(cmsis_nn), env={})
     plan = plan_graph(qgraph, target, tile=tile, scratch=backend.scratch_map(qgraph, params), share_io=share_io)
     generated = write_build(out, qgraph, params, plan, target,

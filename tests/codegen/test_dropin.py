@@ -2,6 +2,7 @@
 flash, the external arena, CMake and make, the stack report, --name as a usage error."""
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 from pathlib import Path
@@ -19,6 +20,7 @@ from gideon_deploy.codegen.toolchain import ARM_FLAGS, WARN_FLAGS, find_tool, ru
 from gideon_deploy.errors import BadInputError
 from gideon_deploy.interp.int8 import run_int8
 from gideon_deploy.layout import to_storage
+from gideon_deploy.target import load_target
 
 from .conftest import tiny_build
 from .tiny import gideon_head_onnx, tiny_onnx
@@ -179,6 +181,47 @@ int main(void)
     return ext_run() == 0 ? 0 : 7;
 }
 """)
+    exe = tmp_path / "app"
+    run_tool([find_tool("gcc"), *WARN_FLAGS, "-O1", "-DGD_DEBUG", "-fsanitize=address,undefined",
+              f"-I{build / 'c'}", str(main_c), *map(str, sorted((build / "c").glob("*.c"))), "-o", str(exe), "-lm"])
+    assert B.run_process([str(exe)]).returncode == 0
+
+
+@pytest.mark.cc
+def test_external_arena_one_buffer_per_pool(tmp_path):
+    """A plan over two pools (npuRAM shrunk to 4 KiB, the rest spilled to hyperRAM) run from two
+    separate caller buffers, one per pool (ext_init_arena_pool): every output byte equals the
+    interpreter's, each tensor lies in its own pool's buffer, and the bad calls are refused."""
+    t = load_target("stm32n6")
+    small = dataclasses.replace(t, pools={n: dataclasses.replace(p, size=4096) if n == "npuRAM" else p
+                                          for n, p in t.pools.items()})
+    build = tmp_path / "ext"
+    qgraph, params, plan, generated = tiny_build(build, "off", name="ext", arena="external", target=small)
+    assert sorted(generated.arenas) == ["hyperRAM", "npuRAM"], generated.arenas
+    ins, outs = inputs_and_outputs(qgraph, params, seed=3)
+    pool_of_input = plan.placements[qgraph.inputs[0]].pool
+    main_c = tmp_path / "main.c"
+    main_c.write_text("#include <stdint.h>\n#include <string.h>\n#include \"ext.h\"\n" + c_array("in0", ins[0])
+                      + "".join(c_array(f"want{i}", a) for i, a in enumerate(outs)) + f"""
+static int8_t npu[EXT_ARENA_NPURAM_BUFFER_BYTES] __attribute__((aligned(16)));
+static int8_t hyper[EXT_ARENA_HYPERRAM_BUFFER_BYTES + 16] __attribute__((aligned(16)));
+int main(void)
+{{
+    int8_t *own = {"npu" if pool_of_input == "npuRAM" else "hyper"};
+    size_t own_bytes = sizeof {"npu" if pool_of_input == "npuRAM" else "hyper"};
+    if (EXT_NUM_ARENAS != 2 || EXT_ARENA_INDEX_NPURAM + EXT_ARENA_INDEX_HYPERRAM != 1) {{ return 1; }}
+    if (ext_init_arena_pool(2, npu, sizeof npu) != EXT_ERROR_ARENA_INDEX) {{ return 2; }}
+    if (ext_init_arena_pool(-1, npu, sizeof npu) != EXT_ERROR_ARENA_INDEX) {{ return 3; }}
+    if (ext_init_arena_pool(EXT_ARENA_INDEX_HYPERRAM, hyper + 1, EXT_ARENA_HYPERRAM_BUFFER_BYTES) != EXT_ERROR_ARENA_ALIGN) {{ return 4; }}
+    if (ext_init_arena_pool(EXT_ARENA_INDEX_NPURAM, npu, sizeof npu - 1) != EXT_ERROR_ARENA_SIZE) {{ return 5; }}
+    if (ext_init_arena_pool(EXT_ARENA_INDEX_NPURAM, npu, sizeof npu) != 0) {{ return 6; }}
+    if (ext_init() != EXT_ERROR_ARENA || ext_run() != EXT_ERROR_ARENA || ext_input(0) != 0) {{ return 7; }}
+    if (ext_init_arena_pool(EXT_ARENA_INDEX_HYPERRAM, hyper, EXT_ARENA_HYPERRAM_BUFFER_BYTES) != 0 || ext_init() != 0) {{ return 8; }}
+    if (ext_input(0) < own || ext_input(0) >= own + own_bytes) {{ return 9; }}
+    memcpy(ext_input(0), in0, sizeof in0);
+    if (ext_run() != 0) {{ return 10; }}
+""" + "".join(f"    if (memcmp(ext_output({i}), want{i}, sizeof want{i}) != 0) {{ return {11 + i}; }}\n"
+              for i in range(len(outs))) + "    return 0;\n}\n")
     exe = tmp_path / "app"
     run_tool([find_tool("gcc"), *WARN_FLAGS, "-O1", "-DGD_DEBUG", "-fsanitize=address,undefined",
               f"-I{build / 'c'}", str(main_c), *map(str, sorted((build / "c").glob("*.c"))), "-o", str(exe), "-lm"])
