@@ -135,3 +135,15 @@ def test_cli_export_pretrained(tmp_path):
     meta = {p.key: p.value for p in onnx.load(out).metadata_props}
     assert meta["weights"].startswith("distilled from") and float(meta["adaptive_threshold"]) > 0
     assert json.loads(meta["options"])["desc_dim"] == 64 and json.loads(meta["distill"])["steps"] > 0
+
+
+def test_bundled_model_provenance_names_its_recipe_and_its_start():
+    """The bundled model is the issue-17 fine-tune: black warp borders, density threshold, from the 16,000-step one."""
+    meta = {p.key: p.value for p in onnx.load(pretrained_path()).metadata_props}
+    d = json.loads(meta["distill"])
+    assert d["warp_border"] == "constant" and d["threshold_rule"] == "density"
+    assert d["kp_threshold"] == 0.2 and d["balance"] == "sum" and d["teacher"] == "alike-t_192x256.onnx"
+    assert float(meta["adaptive_threshold"]) == d["threshold_calibration"]["threshold"]
+    start = d["init"]["distill"]
+    assert d["init"]["file"] == "gideon_default.onnx" and start["steps"] == 16000
+    assert start["balance"] == "sum" and "warp_border" not in start        # the earlier recipe (reflected)
