@@ -62,6 +62,8 @@ USAGE_CASES = [
      ["--kp-threshold"]),
     ("zoo", ["distill", "--teacher", "{model}", "--images", "{tmp}", "-o", "{tmp}/s.onnx", "--width", "250"],
      ["--width", "multiple of 8"]),
+    ("zoo", ["distill", "--teacher", "{model}", "--images", "{tmp}", "-o", "{tmp}/s.onnx", "--lr", "0"],
+     ["--lr"]),
 ]
 
 

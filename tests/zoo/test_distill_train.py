@@ -109,6 +109,16 @@ def test_distill_writes_onnx_with_threshold_and_resumes(photos, tmp_path):
     assert again.read_bytes() == out.read_bytes() != first
 
 
+def test_cli_distill_bad_init_is_bad_input_before_the_teacher_runs(photos, tmp_path):
+    junk = tmp_path / "junk.onnx"
+    junk.write_bytes(b"not onnx")
+    r = CliRunner().invoke(main, ["zoo", "distill", "--teacher", str(TEACHER), "--images", str(photos),
+                                  "--init", str(junk), "--checkpoint", str(tmp_path / "ck"),
+                                  "-o", str(tmp_path / "o.onnx")])
+    assert r.exit_code == EXIT_BAD_INPUT and "--init" in r.output and "junk.onnx" in r.output
+    assert not (tmp_path / "o.onnx").exists() and not list((tmp_path / "ck").glob("targets-*"))
+
+
 def test_cli_distill_bad_inputs(tmp_path):
     r = CliRunner().invoke(main, ["zoo", "distill", "--teacher", str(tmp_path / "none.onnx"),
                                   "--images", str(tmp_path), "-o", str(tmp_path / "o.onnx")])
