@@ -37,9 +37,15 @@ def list_cmd() -> None:
 @click.option("--weights", help="A state dict (.pth) to load, e.g. MagicLeap's superpoint_v1.pth.")
 @click.option("--adaptive-threshold", type=UNIT_INTERVAL, help="Detection threshold to record in the metadata.")
 @click.option("--pretrained", is_flag=True, help="gideon: the bundled distilled model (default options only).")
-def export_cmd(name: str, output: str, adaptive_threshold: float | None, pretrained: bool, **options) -> None:
+@click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
+              help="gideon: an architecture JSON from `zoo search` (seeded weights; --seed allowed).")
+def export_cmd(name: str, output: str, adaptive_threshold: float | None, pretrained: bool, arch_path: str | None,
+               **options) -> None:
     """Export zoo model NAME (gideon or superpoint) to ONNX; prints its size figures."""
     as_usage_error(zoo_lib.parse_options, name, **options)
+    if arch_path is not None:
+        _export_arch(name, output, arch_path, adaptive_threshold, pretrained, options)
+        return
     if pretrained:
         from ..zoo.distill import export_pretrained
 
@@ -59,8 +65,30 @@ def export_cmd(name: str, output: str, adaptive_threshold: float | None, pretrai
                "int8 in ONNX node order")
 
 
+def _export_arch(name, output, arch_path, adaptive_threshold, pretrained, options) -> None:
+    from ..zoo.search.archnet import export_arch
+    from ..zoo.search.space import load_arch
+
+    given = sorted(k for k, v in options.items() if v is not None and k != "seed")
+    if name != "gideon" or pretrained or given:
+        raise click.UsageError("--arch: only with gideon, without --pretrained and without "
+                               + (", ".join("--" + k.replace("_", "-") for k in given) or "other student options")
+                               + " (the architecture file fixes them)")
+    arch = load_arch(arch_path)
+    seed = int(options.get("seed") or 0)
+    if adaptive_threshold is not None and adaptive_threshold <= 0.0:
+        raise click.UsageError(f"--adaptive-threshold {adaptive_threshold}: must be a probability in (0, 1]")
+    fig = export_arch(arch, output, seed=seed, adaptive_threshold=adaptive_threshold)
+    click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): gideon architecture {arch_path} at "
+               f"1x1x{fig['height']}x{fig['width']}")
+    click.echo(f"  blocks {', '.join(o if w is None else f'{o}/{w}' for o, w in arch.blocks)}; "
+               f"params {fig['params']:,}; MACs {fig['macs'] / 1e6:.1f} M")
+
+
 def register(group: click.Group) -> None:
     from .zoo_distill import distill_cmd
+    from .zoo_search import search_cmd
 
     zoo.add_command(distill_cmd)
+    zoo.add_command(search_cmd)
     group.add_command(zoo)

@@ -71,8 +71,10 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
               help="Folder for the checkpoint and the cached teacher targets (resumes from it).")
 @click.option("--heatmap-output", help="Teacher detector output name (default: detected).")
 @click.option("--desc-output", help="Teacher descriptor output name (default: detected).")
+@click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
+              help="Architecture JSON from `zoo search`: the student (instead of the student options).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, seed, threads, checkpoint, heatmap_output, desc_output, **student) -> None:
+                threshold_rule, seed, threads, checkpoint, heatmap_output, desc_output, arch_path, **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
     from ..zoo.distill import DistillConfig, distill
 
@@ -81,10 +83,18 @@ def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp
                         balance=balance, warp_border=warp_border, threshold_rule=threshold_rule)
     options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
     as_usage_error(parse_options, "gideon", **options)
+    arch = None
+    if arch_path is not None:
+        from ..zoo.search.space import load_arch
+
+        if options:
+            raise click.UsageError(f"--arch fixes the student: leave out "
+                                   f"{', '.join('--' + k.replace('_', '-') for k in sorted(options))}")
+        arch = load_arch(arch_path)
     s = distill(teacher, _split_dirs(images), output, student=options, config=cfg, checkpoint=checkpoint,
-                heatmap_output=heatmap_output, desc_output=desc_output, progress=_Bar())
+                heatmap_output=heatmap_output, desc_output=desc_output, progress=_Bar(), arch=arch)
     fig = s["figures"]
-    click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): gideon distilled from {s['teacher']} "
+    click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): {fig['model']} distilled from {s['teacher']} "
                f"({s['teacher_family']} family)")
     click.echo(f"  photos {s['train_photos']} train + {s['val_photos']} validation; samples "
                f"{s['train_samples']} + {s['val_samples']}; teacher keypoints/sample "

@@ -66,28 +66,36 @@ class KeypointNet(nn.Module):
         return heatmap_from_logits(out.logits), out.descriptors
 
 
-class Gideon(KeypointNet):
-    def __init__(self, opts: GideonOptions):
-        super().__init__()
-        self.options = opts
-        cna = lambda i, o, k, **kw: ConvNormAct(i, o, k, norm=opts.norm, act=opts.act, **kw)  # noqa: E731
+class StemBodyHeads(KeypointNet):
+    """Gideon's skeleton: the fixed stem, a body (an nn.Sequential at H/8) and the two heads."""
+
+    def build(self, norm: str, act: str, body: nn.Sequential, cin: int, desc_dim: int) -> None:
+        """Registers stem, body, det_hidden, det_out, desc_hidden, desc_out (in that order)."""
+        cna = lambda i, o, k, **kw: ConvNormAct(i, o, k, norm=norm, act=act, **kw)  # noqa: E731
         c1, c2, c3 = STEM_CHANNELS
         self.stem = nn.Sequential(cna(1, c1, 3, stride=2), cna(c1, c2, 3, stride=2), cna(c2, c3, 3, stride=2))
-        blocks, cin = [], c3
-        for kind in opts.blocks:
-            blocks.append(BLOCKS[kind](cin, opts.channels, opts.norm, opts.act))
-            cin = opts.channels
-        self.body = nn.Sequential(*blocks)
+        self.body = body
         self.det_hidden = cna(cin, HEAD_CHANNELS, 3)
         self.det_out = nn.Conv2d(HEAD_CHANNELS, CELL * CELL + 1, 1)
         self.desc_hidden = cna(cin, HEAD_CHANNELS, 3)
-        self.desc_out = nn.Conv2d(HEAD_CHANNELS, opts.desc_dim, 1)
+        self.desc_out = nn.Conv2d(HEAD_CHANNELS, desc_dim, 1)
 
     def forward_train(self, image: torch.Tensor) -> GideonOutput:
         features = self.body(self.stem(image))
         logits = self.det_out(self.det_hidden(features))
         raw = self.desc_out(self.desc_hidden(features))
         return GideonOutput(logits, raw, normalize_descriptors(raw))
+
+
+class Gideon(StemBodyHeads):
+    def __init__(self, opts: GideonOptions):
+        super().__init__()
+        self.options = opts
+        blocks, cin = [], STEM_CHANNELS[-1]
+        for kind in opts.blocks:
+            blocks.append(BLOCKS[kind](cin, opts.channels, opts.norm, opts.act))
+            cin = opts.channels
+        self.build(opts.norm, opts.act, nn.Sequential(*blocks), cin, opts.desc_dim)
 
 
 def build_gideon(opts: GideonOptions) -> Gideon:

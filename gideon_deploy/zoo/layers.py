@@ -14,12 +14,14 @@ layer; ``inner`` sits inside a block. ``relu`` is ReLU for both roles; ``pwl``
 ``inner`` and Hardsigmoid, max(0, min(1, x/6 + 1/2)) (ONNX HardSigmoid), for
 ``out``.
 
-Blocks map (cin, H/8, W/8) -> (cout, H/8, W/8), all 'same' padded, stride 1:
+Blocks map (cin, H/8, W/8) -> (cout, H/8, W/8), all 'same' padded, stride 1;
+conv, residual and bottleneck take a kernel size ``k`` (default 3, the
+architecture search also uses 5):
 
-- conv: 3x3 conv-norm-act.
-- residual: 3x3 conv-norm-act(inner), 3x3 conv-norm, + skip, act. The skip is
+- conv: kxk conv-norm-act.
+- residual: kxk conv-norm-act(inner), kxk conv-norm, + skip, act. The skip is
   the identity, or a 1x1 conv-norm when cin != cout.
-- bottleneck: 1x1 to cout/2 (inner), 3x3 (inner), 1x1 back to cout, + skip, act.
+- bottleneck: 1x1 to cout/2 (inner), kxk (inner), 1x1 back to cout, + skip, act.
 - inception: four parallel paths concatenated to cout channels, q = cout/4:
   1x1 -> q; 1x1 -> q then 3x3 -> q; 1x1 -> q/2 then 5x5 -> q;
   3x3 max-pool then 1x1 -> cout - 3q. Each path ends in norm + act(out).
@@ -65,9 +67,9 @@ class ConvNormAct(nn.Sequential):
 
 
 class ConvBlock(nn.Module):
-    def __init__(self, cin: int, cout: int, norm: str, act: str):
+    def __init__(self, cin: int, cout: int, norm: str, act: str, k: int = 3):
         super().__init__()
-        self.conv = ConvNormAct(cin, cout, 3, norm=norm, act=act)
+        self.conv = ConvNormAct(cin, cout, k, norm=norm, act=act)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.conv(x)
@@ -87,17 +89,17 @@ class _SkipBlock(nn.Module):
 
 
 class ResidualBlock(_SkipBlock):
-    def __init__(self, cin: int, cout: int, norm: str, act: str):
-        branch = nn.Sequential(ConvNormAct(cin, cout, 3, norm=norm, act=act, role="inner"),
-                               ConvNormAct(cout, cout, 3, norm=norm, act=act, role=None))
+    def __init__(self, cin: int, cout: int, norm: str, act: str, k: int = 3):
+        branch = nn.Sequential(ConvNormAct(cin, cout, k, norm=norm, act=act, role="inner"),
+                               ConvNormAct(cout, cout, k, norm=norm, act=act, role=None))
         super().__init__(cin, cout, norm, act, branch)
 
 
 class BottleneckBlock(_SkipBlock):
-    def __init__(self, cin: int, cout: int, norm: str, act: str):
+    def __init__(self, cin: int, cout: int, norm: str, act: str, k: int = 3):
         mid = cout // 2
         branch = nn.Sequential(ConvNormAct(cin, mid, 1, norm=norm, act=act, role="inner"),
-                               ConvNormAct(mid, mid, 3, norm=norm, act=act, role="inner"),
+                               ConvNormAct(mid, mid, k, norm=norm, act=act, role="inner"),
                                ConvNormAct(mid, cout, 1, norm=norm, act=act, role=None))
         super().__init__(cin, cout, norm, act, branch)
 

@@ -26,14 +26,26 @@ MIN_THRESHOLD = 2.0 ** -16
 
 
 def student_onnx(module, options: dict[str, Any], adaptive_threshold: float | None,
-                 provenance: dict[str, Any]) -> tuple[bytes, dict]:
-    """ONNX bytes of a trained student: the zoo's export plus ``weights``/``distill`` metadata."""
+                 provenance: dict[str, Any], arch=None) -> tuple[bytes, dict]:
+    """ONNX bytes of a trained student: the zoo's export plus ``weights``/``distill`` metadata
+    (``arch``: a searched architecture, space.Arch, exported by zoo/search/archnet.py)."""
     import onnx
 
     from .. import onnx_model
 
     thr = None if adaptive_threshold is None else max(MIN_THRESHOLD, float(adaptive_threshold))
-    data, fig = onnx_model("gideon", module=module, adaptive_threshold=thr, **options)
+    if arch is not None:
+        from ..search.archnet import arch_metadata, arch_onnx
+        from ..stats import activation_figures, conv_figures
+
+        meta = arch_metadata(arch, "trained")
+        if thr is not None:
+            meta["adaptive_threshold"] = repr(thr)
+        data = arch_onnx(arch, module, meta)
+        fig = {"model": "gideon-arch", "height": arch.height, "width": arch.width,
+               **conv_figures(module, arch.height, arch.width), **activation_figures(onnx.load_from_string(data))}
+    else:
+        data, fig = onnx_model("gideon", module=module, adaptive_threshold=thr, **options)
     model = onnx.load_from_string(data)
     meta = {p.key: p.value for p in model.metadata_props}
     meta["weights"] = f"distilled from {provenance['teacher']}"
@@ -48,12 +60,14 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
             student: dict[str, Any] | None = None, config: DistillConfig | None = None,
             checkpoint: str | Path | None = None, heatmap_output: str | None = None,
             desc_output: str | None = None, progress: Progress | None = None,
-            cache: str | Path | None = None) -> dict:
+            cache: str | Path | None = None, arch=None) -> dict:
     """Distil a Gideon (options ``student``, as for zoo export) from ``teacher``; write ``output``.
 
     ``checkpoint``: folder of the resumable checkpoint and (unless ``cache`` is
     given) of the cached teacher targets; without either the targets are cached
     in ``gideon-distill-cache`` in the temp directory and nothing is checkpointed.
+    ``arch``: a searched architecture (zoo/search/space.Arch, from ``zoo search``) as the student;
+    then ``student`` may only hold the seed.
     """
     from ...fileio import check_output_path, write_atomically
     from ..options import parse_options
@@ -69,10 +83,14 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
     options = {k: v for k, v in (student or {}).items() if v is not None}
     if "weights" in options:
         raise BadInputError("--weights: distillation starts from the seeded student; leave it out")
+    if arch is not None and set(options) - {"seed"}:
+        raise BadInputError(f"--arch: the architecture file fixes the student; leave out "
+                            f"{', '.join('--' + k.replace('_', '-') for k in sorted(set(options) - {'seed'}))}")
     parse_options("gideon", **options)
     cfg = config or DistillConfig()
     options.setdefault("seed", cfg.seed)
     cfg.student = options
+    cfg.arch = None if arch is None else arch.to_json()
     if cfg.steps < 1 or cfg.batch < 1:
         raise BadInputError(f"--steps {cfg.steps} / --batch {cfg.batch}: both must be positive")
     t = Teacher(teacher, heatmap_output, desc_output, cfg.kp_threshold)
@@ -84,7 +102,7 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
                   "augs": cfg.augs, "kp_threshold": cfg.kp_threshold, "balance": cfg.balance,
                   "warp_border": cfg.warp_border, "threshold_rule": cfg.threshold_rule,
                   "threshold_calibration": summary["threshold_calibration"], "ema_threshold": summary["ema_threshold"]}
-    data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance)
+    data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance, arch)
     fig["path"] = str(write_atomically(output, data))
     fig["bytes"] = len(data)
     summary["figures"] = fig

@@ -67,6 +67,7 @@ class DistillConfig:
     warp_border: str = "constant"
     threshold_rule: str = "density"
     student: dict[str, Any] = field(default_factory=dict)
+    arch: dict[str, Any] | None = None      # an architecture JSON (zoo search): the student instead of Gideon
 
 
 def split_photos(dirs: list[str | Path]) -> tuple[list[Path], list[int], list[int]]:
@@ -155,7 +156,13 @@ class Trainer:
         from .losses import AdaptiveThreshold, UncertaintyWeights
 
         self.cfg = cfg
-        self.model = build("gideon", **cfg.student)
+        if cfg.arch is not None:
+            from ..search.archnet import build_arch
+            from ..search.space import arch_from_json
+
+            self.model = build_arch(arch_from_json(cfg.arch), cfg.student.get("seed", cfg.seed))
+        else:
+            self.model = build("gideon", **cfg.student)
         self.model.train()
         self.weights = UncertaintyWeights(2)
         self.opt = torch.optim.AdamW([
@@ -201,30 +208,33 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
     d = asdict(cfg)
     for k in ("steps", "threads", "threshold_rule"):   # none of them changes the trained weights
         d.pop(k)
+    if d["arch"] is None:                               # keys of the Gideon students stay as they were
+        d.pop("arch")
     d["teacher"] = teacher.name
     d["photos"] = [p.name for p in photos]
     return json.dumps(d, sort_keys=True)
 
 
-def save_checkpoint(folder: Path, state: dict) -> None:
+def save_checkpoint(folder: Path, state: dict, name: str = CHECKPOINT) -> None:
     import torch
 
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / (CHECKPOINT + ".tmp")
+    tmp = folder / (name + ".tmp")
     torch.save(state, tmp)
-    tmp.replace(folder / CHECKPOINT)
+    tmp.replace(folder / name)
 
 
-def load_checkpoint(folder: Path | None, key: str) -> dict | None:
+def load_checkpoint(folder: Path | None, key: str, name: str = CHECKPOINT,
+                    what: str = "teacher, photos, student options, seed, batch or crop") -> dict | None:
     import torch
 
-    path = None if folder is None else folder / CHECKPOINT
+    path = None if folder is None else folder / name
     if path is None or not path.is_file():
         return None
     state = torch.load(path, map_location="cpu", weights_only=False)
     if state.get("key") != key:
-        raise BadInputError(f"--checkpoint {folder}: {CHECKPOINT} is from another configuration "
-                            "(teacher, photos, student options, seed, batch or crop); use another folder")
+        raise BadInputError(f"--checkpoint {folder}: {name} is from another configuration "
+                            f"({what}); use another folder")
     return state
 
 
