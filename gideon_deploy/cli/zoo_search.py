@@ -63,6 +63,8 @@ def search_cmd(teacher, images, output, latency_ms, latency_mode, max_activation
     from .options import as_usage_error
 
     as_usage_error(Space, **space)
+    if crop % 8 or crop > min(height, width):
+        raise click.UsageError(f"--crop {crop}: a multiple of 8 within the input size {height}x{width}")
     cfg = SearchConfig(steps=steps, batch=batch, crop=crop, augs=augs, seed=seed, penalty=penalty,
                        latency_ms=latency_ms, latency_mode=latency_mode, max_activations=max_activations,
                        max_weights=max_weights, threads=threads)

@@ -261,7 +261,7 @@ def run_search(teacher, images: list, space: Space, table, cfg: SearchConfig, ch
     end = cfg.steps if stop_after is None else min(cfg.steps, stop_after)
     while s.step < end:
         info = s.train_step(pool)
-        if s.step % 10 == 0 or s.step == end:
+        if s.step % 10 == 0 or s.step == cfg.steps:
             s.history.append({"step": s.step, **info})
         if checkpoint is not None and (s.step % cfg.ckpt_every == 0 or s.step == end):
             _save(checkpoint, s.state(key))
