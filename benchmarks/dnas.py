@@ -19,7 +19,9 @@ peak and weights next to the search's expectation.
 
 sweep: a search per latency target, then each found architecture and the zoo
 Gideon distilled with the same budget (zoo distill, --distill-steps, batch 8,
-crop 128, the same photos and seed), then evaluated: the validation losses
+crop 128, the same photos and seed; a larger --distill-steps resumes the
+checkpoints of a shorter run), compiled without budgets for their figures, then
+evaluated: the validation losses
 against the teacher (focal detection, relational KL) and the float32 Rep /
 MMA@3 on the held-out synthetic set of benchmarks/eval_large.py.
 Everything goes to --work (resumable: the searches and distillations checkpoint).
@@ -92,10 +94,12 @@ def part_cost(args) -> dict:
     return out
 
 
-def compile_check(onnx_path: Path, build: Path, latency_ms: float | None) -> dict:
-    cmd = [sys.executable, "-m", "gideon_deploy", "compile", str(onnx_path), "-o", str(build),
-           "--max-activations", "827KB", "--max-weights", "601KB"]
-    if latency_ms is not None:
+def compile_check(onnx_path: Path, build: Path, latency_ms: float | None, budgets: bool = True) -> dict:
+    """`gideon-deploy compile` of the ONNX (with the budgets, or without them: figures only)."""
+    cmd = [sys.executable, "-m", "gideon_deploy", "compile", str(onnx_path), "-o", str(build)]
+    if budgets:
+        cmd += ["--max-activations", "827KB", "--max-weights", "601KB"]
+    if budgets and latency_ms is not None:
         cmd += ["--max-latency-ms", str(latency_ms)]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -144,7 +148,7 @@ def distill_eval(args, tag: str, arch_json: Path | None, dataset) -> dict:
     h = s["history"][-1]
     row = {"student": tag, "train_s": round(time.perf_counter() - t0, 1), "val_det": h["val_det"],
            "val_desc": h["val_desc"], **{k: res[k] for k in ("rep_i", "rep_v", "mma3_i", "mma3_v")},
-           "compile": compile_check(out, args.work / f"sbuild-{tag}", None)}
+           "compile": compile_check(out, args.work / f"sbuild-{tag}", None, budgets=False)}
     print(json.dumps(row, sort_keys=True), flush=True)
     return row
 
