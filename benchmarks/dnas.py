@@ -2,7 +2,7 @@
 
     python benchmarks/dnas.py cost [--n 20] [--seed 0]
     python benchmarks/dnas.py search [--latency-ms 9] [--steps 600] [--work /tmp/gideon-dnas]
-    python benchmarks/dnas.py sweep [--targets 7,8,9] [--steps 600] [--distill-steps 300] [--work ...]
+    python benchmarks/dnas.py sweep [--targets 7,8,9] [--steps 600] [--distill-steps 300] [--no-distill] [--work ...]
 
 cost: the search's predicted cost (the cost table summed as costtable.py says)
 against `estimate` (pipeline.load_int8 + plan_and_estimate, what the CLI runs)
@@ -162,6 +162,7 @@ def main() -> None:
     ap.add_argument("--targets", default="7,8,9")
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--distill-steps", type=int, default=300)
+    ap.add_argument("--no-distill", action="store_true", help="sweep: the searches only")
     ap.add_argument("--work", type=Path, default=Path("/tmp/gideon-dnas"))
     ap.add_argument("--json", type=Path, help="also write the result as JSON")
     args = ap.parse_args()
@@ -180,6 +181,10 @@ def main() -> None:
         from eval_large import photo_sources
 
         searches = [run_search(args, float(t), f"{float(t):g}ms") for t in args.targets.split(",")]
+        if args.no_distill:
+            if args.json:
+                args.json.write_text(json.dumps({"searches": searches}, indent=1, sort_keys=True, default=str))
+            return
         dataset = load_dataset(synthetic=photo_sources(held_out=True), warps=3)
         students = [distill_eval(args, "zoo-gideon", None, dataset)]
         students += [distill_eval(args, f"{r['target_ms']:g}ms", Path(r["arch_json"]), dataset) for r in searches]
