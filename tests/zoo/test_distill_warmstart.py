@@ -90,3 +90,9 @@ def test_bad_init_files_are_named(trained, tmp_path):
     with pytest.raises(BadInputError, match="--init"):       # before any teacher work
         Trainer(DistillConfig(student=dict(TINY), init=str(junk)))
     assert json.loads(dict((p.key, p.value) for p in onnx.load(path).metadata_props)["distill"])["steps"] == 7
+
+
+def test_init_does_not_combine_with_a_searched_architecture(trained):
+    path, _ = trained
+    with pytest.raises(BadInputError, match="--init .*--arch"):
+        Trainer(DistillConfig(student=dict(TINY), init=str(path), arch={"slots": []}))

@@ -71,6 +71,7 @@ class DistillConfig:
     threshold_rule: str = "density"
     init: str | None = None
     student: dict[str, Any] = field(default_factory=dict)
+    arch: dict[str, Any] | None = None      # an architecture JSON (zoo search): the student instead of Gideon
 
 
 def split_photos(dirs: list[str | Path]) -> tuple[list[Path], list[int], list[int]]:
@@ -159,7 +160,15 @@ class Trainer:
         from .losses import AdaptiveThreshold, UncertaintyWeights
 
         self.cfg = cfg
-        self.model = build("gideon", **cfg.student)
+        if cfg.arch is not None:
+            from ..search.archnet import build_arch
+            from ..search.space import arch_from_json
+
+            if cfg.init is not None:
+                raise BadInputError("--init loads a zoo Gideon's weights; it does not combine with --arch")
+            self.model = build_arch(arch_from_json(cfg.arch), cfg.student.get("seed", cfg.seed))
+        else:
+            self.model = build("gideon", **cfg.student)
         self.init = None if cfg.init is None else load_student_onnx(self.model, cfg.init, cfg.student)
         self.model.train()
         self.weights = UncertaintyWeights(2)
@@ -206,32 +215,37 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
     d = asdict(cfg)
     for k in ("steps", "threads", "threshold_rule"):   # none of them changes the trained weights
         d.pop(k)
-    d["teacher"] = teacher.name
-    if cfg.init is not None:        # the starting weights by content, not by path
+    if d["arch"] is None:                               # keys of the Gideon students stay as they were
+        d.pop("arch")
+    if d["init"] is None:
+        d.pop("init")
+    else:                                               # the starting weights by content, not by path
         d["init"] = file_digest(Path(cfg.init))
+    d["teacher"] = teacher.name
     d["photos"] = [p.name for p in photos]
     return json.dumps(d, sort_keys=True)
 
 
-def save_checkpoint(folder: Path, state: dict) -> None:
+def save_checkpoint(folder: Path, state: dict, name: str = CHECKPOINT) -> None:
     import torch
 
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / (CHECKPOINT + ".tmp")
+    tmp = folder / (name + ".tmp")
     torch.save(state, tmp)
-    tmp.replace(folder / CHECKPOINT)
+    tmp.replace(folder / name)
 
 
-def load_checkpoint(folder: Path | None, key: str) -> dict | None:
+def load_checkpoint(folder: Path | None, key: str, name: str = CHECKPOINT,
+                    what: str = "teacher, photos, student options, seed, batch or crop") -> dict | None:
     import torch
 
-    path = None if folder is None else folder / CHECKPOINT
+    path = None if folder is None else folder / name
     if path is None or not path.is_file():
         return None
     state = torch.load(path, map_location="cpu", weights_only=False)
     if state.get("key") != key:
-        raise BadInputError(f"--checkpoint {folder}: {CHECKPOINT} is from another configuration "
-                            "(teacher, photos, student options, seed, batch or crop); use another folder")
+        raise BadInputError(f"--checkpoint {folder}: {name} is from another configuration "
+                            f"({what}); use another folder")
     return state
 
 
