@@ -32,12 +32,17 @@ def model(tmp_path_factory) -> Path:
 
 
 def _start(tmp: Path, *args, group: bool = False) -> subprocess.Popen:
-    """``python -m gideon_deploy ARGS`` with its own TMPDIR (and its own process group with ``group``)."""
+    """``python -m gideon_deploy ARGS`` with its own TMPDIR (and its own process group with ``group``).
+
+    SIGINT starts at its default disposition in the child, as in a terminal: a test run started in
+    the background of a non-interactive shell inherits SIGINT ignored, and Python then keeps
+    ignoring it (no KeyboardInterrupt), which is not what these tests are about."""
     scratch = tmp / "tmp"
     scratch.mkdir(exist_ok=True)
     env = dict(os.environ, TMPDIR=str(scratch))
     return subprocess.Popen([sys.executable, "-m", "gideon_deploy", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=group)
+                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=group,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _litter(tmp: Path) -> list[str]:
