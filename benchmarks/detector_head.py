@@ -175,13 +175,20 @@ def parse_observer(spec: str) -> tuple[str, dict, list[str]]:
     return name, ({"percentile": float(pct)} if pct else {}), [p for p in parts.split("+") if p]
 
 
-def quantize(path: Path, calib: Path, observer: str, grid: str):
+def folded(path: Path):
+    """The float graph the quantizer takes (folded for int8, channel slices split)."""
     from gideon_deploy.frontend import load_model
-    from gideon_deploy.intparams import derive_params
-    from gideon_deploy.quant import calibrate, quantize_graph
     from gideon_deploy.quant.prefold import fold_for_int8, split_channel_slices
 
-    graph = split_channel_slices(fold_for_int8(load_model(str(path))))
+    return split_channel_slices(fold_for_int8(load_model(str(path))))
+
+
+def quantize(path: Path, calib: Path, observer: str, grid: str, graph=None):
+    """(quantized graph, its integer params); ``graph``: folded(path), if already made."""
+    from gideon_deploy.intparams import derive_params
+    from gideon_deploy.quant import calibrate, quantize_graph
+
+    graph = folded(path) if graph is None else graph
     name, options, parts = parse_observer(observer)
     cal = calibrate(graph, calib, observer=name, quiet=True, observer_options=options)
     ranges = {n: r if not parts or any(p in n for p in parts) else cal.observed[n] for n, r in cal.ranges.items()}

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from detector_head import frame_figures, frames_of, model_path  # noqa: E402
+from detector_head import folded, frame_figures, frames_of, model_path, quantize  # noqa: E402
 
 from gideon_deploy.eval.runners import OrtModel  # noqa: E402
 from gideon_deploy.paths import shared_dir  # noqa: E402
@@ -47,15 +47,11 @@ SHARED = shared_dir()
 
 
 def quantized(path: Path, calib: Path, observer: str):
-    """(folded float graph, quantized graph, QDQ ModelProto)."""
-    from gideon_deploy.frontend import load_model
-    from gideon_deploy.quant import calibrate, quantize_graph
-    from gideon_deploy.quant.prefold import fold_for_int8, split_channel_slices
+    """(folded float graph, quantized graph, QDQ ModelProto): detector_head's "cut" grid."""
     from gideon_deploy.quant.qdq import export_qdq
 
-    graph = split_channel_slices(fold_for_int8(load_model(str(path))))
-    cal = calibrate(graph, calib, observer=observer, quiet=True)
-    qgraph = quantize_graph(graph, cal.ranges, softmax_floor=cal.softmax_floor)
+    graph = folded(path)
+    qgraph, _ = quantize(path, calib, observer, "cut", graph)
     return graph, qgraph, export_qdq(qgraph)
 
 

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import onnx
@@ -23,14 +22,6 @@ from gideon_deploy.zoo.distill.train import Trainer, make_pool, validate  # noqa
 pytestmark = pytest.mark.torch
 TEACHER = MODELS / "alike-t_192x256.onnx"
 TINY = {"blocks": "conv", "channels": 16}
-
-
-@pytest.fixture(scope="module")
-def photos(shared, tmp_path_factory):
-    d = tmp_path_factory.mktemp("photos")
-    for name in ("brick.png", "camera.png", "coins.png"):
-        shutil.copy(IMAGES / "calib" / name, d / name)
-    return d
 
 
 def test_teacher_targets_are_nms_keypoints_and_unit_grid_descriptors(shared):

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import onnx
 import pytest
@@ -15,20 +14,12 @@ from gideon_deploy.zoo.distill.teacher import Teacher
 from gideon_deploy.zoo.search.costtable import build_table
 from gideon_deploy.zoo.search.search import SearchConfig, run_search
 from gideon_deploy.zoo.search.space import Space, load_arch
-from tests.conftest import IMAGES, MODELS
+from tests.conftest import MODELS
 
 pytestmark = pytest.mark.torch
 TEACHER = MODELS / "alike-t_192x256.onnx"
 TINY = {"slots": 2, "ops": ("conv3", "residual3", "skip"), "widths": (16, 24), "desc_dim": 16}
 TINY_ARGS = ["--slots", "2", "--ops", "conv3,residual3,skip", "--widths", "16,24", "--desc-dim", "16"]
-
-
-@pytest.fixture(scope="module")
-def photos(shared, tmp_path_factory):
-    d = tmp_path_factory.mktemp("photos")
-    for name in ("brick.png", "camera.png", "coins.png"):
-        shutil.copy(IMAGES / "calib" / name, d / name)
-    return d
 
 
 @pytest.fixture(scope="module")

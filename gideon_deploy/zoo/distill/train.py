@@ -221,9 +221,12 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
         d.pop("init")
     else:                                               # the starting weights by content, not by path
         d["init"] = file_digest(Path(cfg.init))
-    d["teacher"] = teacher.name
-    d["photos"] = [p.name for p in photos]
-    return json.dumps(d, sort_keys=True)
+    return run_key(d, teacher, photos)
+
+
+def run_key(settings: dict, teacher: Path, photos: list[Path]) -> str:
+    """The checkpoint key of a training run: its weight-changing settings, the teacher and photo names."""
+    return json.dumps({**settings, "teacher": teacher.name, "photos": [p.name for p in photos]}, sort_keys=True)
 
 
 def save_checkpoint(folder: Path, state: dict, name: str = CHECKPOINT) -> None:

@@ -89,13 +89,13 @@ def load_student_onnx(module, path: str | Path, options: dict) -> dict:
     if meta.get("model") != "gideon" or "options" not in meta:
         raise BadInputError(f"--init {path}: not a zoo Gideon (metadata model={meta.get('model')!r}); "
                             "give a student written by zoo export or zoo distill")
-    mine = json.loads(options_json(parse_options("gideon", **options)))
+    opts = parse_options("gideon", **options)
+    mine = json.loads(options_json(opts))
     theirs = json.loads(meta["options"])
     diff = sorted(k for k in set(mine) | set(theirs) if k != "seed" and mine.get(k) != theirs.get(k))
     if diff:
         raise BadInputError(f"--init {path}: its student options differ in {', '.join(diff)} "
                             f"({', '.join(f'{k}={theirs.get(k)!r}' for k in diff)}); give the same options")
-    opts = parse_options("gideon", **options)
     inits = {i.name: i for i in proto.graph.initializer}
     mapping = initializer_map(module, opts.height, opts.width)
     with torch.no_grad():

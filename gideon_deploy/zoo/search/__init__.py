@@ -38,7 +38,7 @@ def search_architecture(teacher: str | Path, images: list[str | Path], output: s
     from ...imageio import optional_import
     from ..distill.teacher import Teacher
     from .costtable import build_table, default_cache
-    from .search import SearchConfig, isfinite_limits, run_search, search_json
+    from .search import SearchConfig, check_limits, run_search, search_json
     from .space import Space, arch_json_text
 
     optional_import("cv2", "eval", "the search (its augmentation warps with OpenCV)")
@@ -47,7 +47,7 @@ def search_architecture(teacher: str | Path, images: list[str | Path], output: s
     check_output_path(output)
     cfg = config or SearchConfig()
     cfg.space = dict(space or {})
-    isfinite_limits(cfg)
+    check_limits(cfg)
     sp = Space(**cfg.space)
     if cfg.crop % 8 or not 8 <= cfg.crop <= min(sp.height, sp.width):
         raise BadInputError(f"--crop {cfg.crop}: a multiple of 8 within the input size {sp.height}x{sp.width}")

@@ -52,6 +52,11 @@ CACHE_VERSION = 1
 STEM, HEADS = "stem", "heads"
 
 
+def no_cost() -> dict[str, float]:
+    """The figures of a region with no layer (a skip, a region the network lacks)."""
+    return {"latency_ms": 0.0, "live_bytes": 0, "weights_bytes": 0}
+
+
 def default_cache() -> Path:
     return Path(tempfile.gettempdir()) / "gideon-search-cache"
 
@@ -86,7 +91,7 @@ def measure_onnx(path: str | Path, target) -> dict:
     regions: dict[str, dict[str, float]] = {}
 
     def reg(name: str) -> dict[str, float]:
-        return regions.setdefault(region_of(name), {"latency_ms": 0.0, "live_bytes": 0, "weights_bytes": 0})
+        return regions.setdefault(region_of(name), no_cost())
 
     for layer in est.layers:
         reg(layer.name)["latency_ms"] += layer.time_us / 1000.0
@@ -147,7 +152,7 @@ class CostTable:
 
     def entry(self, cin: int, j: int) -> dict[str, float]:
         if self.space.candidates()[j][0] == "skip":
-            return {"latency_ms": 0.0, "live_bytes": 0, "weights_bytes": 0}
+            return no_cost()
         return self.cand[(cin, j)]
 
     def price(self, arch: Arch) -> dict[str, float]:
@@ -214,7 +219,7 @@ class CostTable:
 
 
 def _region(fig: dict, name: str) -> dict[str, float]:
-    return dict(fig["regions"].get(name, {"latency_ms": 0.0, "live_bytes": 0, "weights_bytes": 0}))
+    return dict(fig["regions"].get(name) or no_cost())
 
 
 def build_table(space: Space, target=None, cache: Path | None = None,

@@ -219,12 +219,12 @@ class Searcher:
 
 
 def config_key(cfg: SearchConfig, teacher: Path, photos: list[Path]) -> str:
+    from ..distill.train import run_key
+
     d = asdict(cfg)
-    for k in ("steps", "threads", "ckpt_every"):
+    for k in ("steps", "threads", "ckpt_every"):   # none of them changes the search's result
         d.pop(k)
-    d["teacher"] = teacher.name
-    d["photos"] = [p.name for p in photos]
-    return json.dumps(d, sort_keys=True)
+    return run_key(d, teacher, photos)
 
 
 def _save(folder: Path, state: dict) -> None:
@@ -314,7 +314,8 @@ def search_json(summary: dict, cfg: SearchConfig, compiled: dict | None = None) 
     return json.loads(json.dumps(d, default=float))
 
 
-def isfinite_limits(cfg: SearchConfig) -> None:
+def check_limits(cfg: SearchConfig) -> None:
+    """--latency-mode one of LATENCY_MODES, every limit a finite positive number (else BadInputError)."""
     if cfg.latency_mode not in LATENCY_MODES:
         raise BadInputError(f"--latency-mode {cfg.latency_mode}: choose one of {', '.join(LATENCY_MODES)}")
     for k, v in cfg.limits().items():
