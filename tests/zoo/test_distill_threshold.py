@@ -9,7 +9,7 @@ import pytest
 
 from gideon_deploy.zoo.distill.threshold import density_level, survivor_levels
 
-from .test_distill_train import TEACHER, TINY, photos  # noqa: F401 - the fixture
+from .test_distill_train import TEACHER, TINY
 
 pytestmark = pytest.mark.torch
 
