@@ -2,7 +2,9 @@
 
     python benchmarks/dnas.py cost [--n 20] [--seed 0]
     python benchmarks/dnas.py search [--latency-ms 9] [--steps 600] [--work /tmp/gideon-dnas]
-    python benchmarks/dnas.py sweep [--targets 7,8,9] [--steps 600] [--distill-steps 300] [--no-distill] [--work ...]
+    python benchmarks/dnas.py sweep [--targets 7,8,9] [--steps 600] [--distill-steps 300] [--seeds 0,1]
+                                    [--jobs 2] [--warps 3] [--no-distill] [--work ...] [--json OUT]
+    python benchmarks/dnas.py figure --from OUT.json --svg docs/search_sweep.svg
 
 cost: the search's predicted cost (the cost table summed as costtable.py says)
 against `estimate` (pipeline.load_int8 + plan_and_estimate, what the CLI runs)
@@ -19,12 +21,24 @@ peak and weights next to the search's expectation.
 
 sweep: a search per latency target, then each found architecture and the zoo
 Gideon distilled with the same budget (zoo distill, --distill-steps, batch 8,
-crop 128, the same photos and seed; a larger --distill-steps resumes the
-checkpoints of a shorter run), compiled without budgets for their figures, then
-evaluated: the validation losses
-against the teacher (focal detection, relational KL) and the float32 Rep /
-MMA@3 on the held-out synthetic set of benchmarks/eval_large.py.
+crop 128, the same photos, --augs / --kp-threshold / --balance as `zoo
+distill`'s, defaults the paper's 0.005 and uncertainty weights; one run per
+seed of --seeds, default --seed; a
+larger --distill-steps resumes the checkpoints of a shorter run), compiled
+without budgets for their figures, then evaluated in float32 on the held-out
+synthetic set of benchmarks/eval_large.py (17 photos, --warps changed images
+each): the validation losses against the teacher (focal detection, relational
+KL), Rep / MMA@3 / MS with their 95 % intervals, the teacher agreement (the
+share of the student's best 1000 points within 1 px of one of the teacher's,
+eval/agreement.py, with its interval), and each found network's paired change
+against the zoo Gideon of the same seed (the same pairs resampled, bootstrap.py),
+per seed and over the seeds pooled. --jobs N runs N searches or distillations
+at once (one torch thread each).
 Everything goes to --work (resumable: the searches and distillations checkpoint).
+
+figure: from a sweep's --json, the accuracy/latency curve (one chart per
+figure of CURVE: the mean over the seeds of each student against its compiled
+latency, the zoo Gideon highlighted, a line at the paper's 9.0 ms) as one SVG.
 """
 from __future__ import annotations
 
@@ -134,39 +148,208 @@ def run_search(args, target: float, tag: str) -> dict:
     return row
 
 
-def distill_eval(args, tag: str, arch_json: Path | None, dataset) -> dict:
-    from gideon_deploy.eval.evaluate import evaluate
+def distill_one(args, tag: str, arch_json: Path | None, seed: int) -> dict:
+    """One student distilled (resumable) and compiled without budgets; no evaluation."""
+    import torch
+
     from gideon_deploy.zoo.distill import DistillConfig, distill
     from gideon_deploy.zoo.search.space import load_arch
 
-    out = args.work / f"student-{tag}.onnx"
-    cfg = DistillConfig(steps=args.distill_steps, batch=8, crop=128, augs=8, val_every=50, seed=args.seed, threads=1)
+    torch.set_num_threads(1)
+    name = f"{tag}-s{seed}"
+    out = args.work / f"student-{name}.onnx"
+    cfg = DistillConfig(steps=args.distill_steps, batch=8, crop=128, augs=args.augs, val_every=50, seed=seed,
+                        threads=1, kp_threshold=args.kp_threshold, balance=args.balance)
     t0 = time.perf_counter()
-    s = distill(TEACHER, [PHOTOS], out, config=cfg, checkpoint=args.work / f"dck-{tag}",
+    s = distill(TEACHER, [PHOTOS], out, config=cfg, checkpoint=args.work / f"dck-{name}",
                 cache=args.work / "targets", arch=None if arch_json is None else load_arch(arch_json))
-    res = evaluate(out, dataset, orb=False)["float32"]
     h = s["history"][-1]
-    row = {"student": tag, "train_s": round(time.perf_counter() - t0, 1), "val_det": h["val_det"],
-           "val_desc": h["val_desc"], **{k: res[k] for k in ("rep_i", "rep_v", "mma3_i", "mma3_v")},
-           "compile": compile_check(out, args.work / f"sbuild-{tag}", None, budgets=False)}
+    row = {"student": tag, "seed": seed, "onnx": str(out), "train_s": round(time.perf_counter() - t0, 1),
+           "val_det": h["val_det"], "val_desc": h["val_desc"],
+           "compile": compile_check(out, args.work / f"sbuild-{name}", None, budgets=False)}
     print(json.dumps(row, sort_keys=True), flush=True)
     return row
 
 
+FIGURES = ("rep_i", "rep_v", "mma3_i", "mma3_v", "ms_i", "ms_v")
+
+
+def float_run(model: Path | str, dataset):
+    """The float32 protocol.Run of one model (its default threshold, as `eval`)."""
+    from gideon_deploy.eval.keypoints import parse_threshold
+    from gideon_deploy.eval.protocol import run_models
+    from gideon_deploy.eval.runners import OrtModel
+
+    m = OrtModel(model)
+    return run_models(dataset, m.size, m, parse_threshold("adaptive"), m.metadata_threshold)
+
+
+def paired_change(run, base, seed: int) -> dict:
+    """figure -> [change %, 95 % interval] of ``run`` against ``base`` over the same pairs."""
+    import numpy as np
+
+    from gideon_deploy.eval.bootstrap import change_ci
+    from gideon_deploy.eval.protocol import KINDS
+
+    out = {}
+    for kind, key in KINDS:
+        for name in ("rep", "mma3", "ms"):
+            q, seqs = run.values(kind, name)
+            f, _ = base.values(kind, name)
+            out[f"{name}_{key}"] = [float(100.0 * (np.mean(q) / np.mean(f) - 1.0)), change_ci(q, f, seqs, seed)]
+    return out
+
+
+def pooled_change(runs, bases, seed: int) -> dict:
+    """As paired_change with the seeds' pairs side by side (sequence names made per seed)."""
+    import numpy as np
+
+    from gideon_deploy.eval.bootstrap import change_ci
+    from gideon_deploy.eval.protocol import KINDS
+
+    out = {}
+    for kind, key in KINDS:
+        for name in ("rep", "mma3", "ms"):
+            q, f, seqs = [], [], []
+            for i, (run, base) in enumerate(zip(runs, bases)):
+                a, s = run.values(kind, name)
+                b, _ = base.values(kind, name)
+                q.append(a)
+                f.append(b)
+                seqs += [f"s{i}/{x}" for x in s]
+            q, f = np.concatenate(q), np.concatenate(f)
+            out[f"{name}_{key}"] = [float(100.0 * (q.mean() / f.mean() - 1.0)), change_ci(q, f, seqs, seed)]
+    return out
+
+
+def evaluate_students(rows: list[dict], dataset, teacher_run) -> dict:
+    """Float figures, teacher agreement and the paired changes against the zoo Gideon."""
+    from gideon_deploy.eval.agreement import run_agreement
+
+    runs = {}
+    for r in rows:
+        run = float_run(r["onnx"], dataset)
+        runs[(r["student"], r["seed"])] = run
+        summ = run.summary(r["seed"])
+        r.update({k: summ[k] for k in FIGURES})
+        r["ci"] = {k: summ["ci"][k] for k in FIGURES}
+        ag = run_agreement(run, teacher_run, r["seed"])
+        r["teacher_agreement"], r["teacher_agreement_ci"] = ag["keypoints"], ag["keypoints_ci"]
+    pooled = {}
+    for r in rows:
+        base = runs.get(("zoo-gideon", r["seed"]))
+        if r["student"] != "zoo-gideon" and base is not None:
+            r["vs_zoo"] = paired_change(runs[(r["student"], r["seed"])], base, r["seed"])
+    for tag in sorted({r["student"] for r in rows} - {"zoo-gideon"}):
+        seeds = sorted(s for (t, s) in runs if t == tag and ("zoo-gideon", s) in runs)
+        if seeds:
+            pooled[tag] = {"seeds": seeds, **pooled_change([runs[(tag, s)] for s in seeds],
+                                                           [runs[("zoo-gideon", s)] for s in seeds], 0)}
+    return pooled
+
+
+def _ci(ci) -> str:
+    return "-" if not ci else f"[{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def _chg(c) -> str:
+    return "-" if not c else f"{c[0]:+.1f} % [{c[1][0]:+.1f}, {c[1][1]:+.1f}]" if c[1] else f"{c[0]:+.1f} %"
+
+
+def print_sweep(searches: list[dict], students: list[dict], pooled: dict) -> None:
+    blocks = {f"{r['target_ms']:g}ms": r["blocks"] for r in searches}
+    print("| student | seed | blocks | latency (ms) | peak (B) | weights (B) | val det | val desc | "
+          "teacher agreement | Rep i / v | MMA@3 i / v | MS i / v |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for st in students:
+        c = st["compile"]
+        figs = " | ".join(f"{c[k]:,}" if c.get("exit_code") == 0 else "-"
+                          for k in ("latency_ms", "peak_bytes", "weights_bytes"))
+        print(f"| {st['student']} | {st['seed']} | {blocks.get(st['student'], 'zoo default')} | {figs} | "
+              f"{st['val_det']:.4f} | {st['val_desc']:.4f} | {st['teacher_agreement']:.3f} "
+              f"{_ci(st['teacher_agreement_ci'])} | {st['rep_i']:.3f} / {st['rep_v']:.3f} | "
+              f"{st['mma3_i']:.3f} / {st['mma3_v']:.3f} | {st['ms_i']:.3f} / {st['ms_v']:.3f} |")
+    keys = ("rep_i", "rep_v", "mma3_i", "mma3_v", "ms_i", "ms_v")
+    print("\nChange against the zoo Gideon of the same seed (paired 95 % interval):\n")
+    print("| student | seed | " + " | ".join(keys) + " |")
+    print("|---|---|" + "---|" * len(keys))
+    for st in students:
+        if "vs_zoo" in st:
+            print(f"| {st['student']} | {st['seed']} | " + " | ".join(_chg(st["vs_zoo"][k]) for k in keys) + " |")
+    for tag, p in pooled.items():
+        print(f"| {tag} | {','.join(map(str, p['seeds']))} pooled | " + " | ".join(_chg(p[k]) for k in keys) + " |")
+
+
+CURVE = (("rep_i", "Rep (illumination)"), ("mma3_i", "MMA@3 (illumination)"), ("rep_v", "Rep (viewpoint)"),
+         ("mma3_v", "MMA@3 (viewpoint)"), ("teacher_agreement", "teacher agreement"))
+
+
+def curve_svg(result: dict) -> str:
+    """The sweep's accuracy/latency charts stacked in one SVG (report/charts.py's step_chart)."""
+    from gideon_deploy.report.charts import Point, step_chart
+
+    by = {}
+    for st in result["students"]:
+        by.setdefault(st["student"], []).append(st)
+    charts, h = [], 260
+    for key, label in CURVE:
+        pts = []
+        for tag, rows in sorted(by.items()):
+            lat = rows[0]["compile"]["latency_ms"]
+            mean = sum(r[key] for r in rows) / len(rows)
+            pts.append(Point(lat, mean, f"{tag}: {lat:.3f} ms, {label} {mean:.3f} (mean of {len(rows)} seeds)",
+                             highlight=tag == "zoo-gideon"))
+        chart = step_chart(pts, f"{label}, mean over seeds, against predicted latency (red: zoo Gideon)",
+                           "predicted latency on the STM32N6 (ms)", label, height=h,
+                           markers=((9.0, "9.0 ms (paper)"),))
+        charts.append(chart.replace('<svg xmlns="http://www.w3.org/2000/svg" ',
+                                    f'<svg y="{len(charts) * h}" ', 1))
+    width = 1000
+    return (f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{len(charts) * h}" '
+            f'viewBox="0 0 {width} {len(charts) * h}">\n' + "".join(charts) + "</svg>\n")
+
+
+def pool_map(jobs: int, fn, calls: list[tuple]) -> list:
+    """fn(*call) for every call, ``jobs`` at a time in fresh processes (results in call order)."""
+    if jobs <= 1:
+        return [fn(*c) for c in calls]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
+        futures = [ex.submit(fn, *c) for c in calls]
+        return [f.result() for f in futures]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("part", choices=["cost", "search", "sweep"])
+    ap.add_argument("part", choices=["cost", "search", "sweep", "figure"])
+    ap.add_argument("--from", dest="from_json", type=Path, help="figure: a sweep's --json")
+    ap.add_argument("--svg", type=Path, help="figure: the SVG to write")
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--latency-ms", type=float, default=9.0)
     ap.add_argument("--targets", default="7,8,9")
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--distill-steps", type=int, default=300)
+    ap.add_argument("--seeds", help="sweep: distillation seeds, comma-separated (default: --seed)")
+    ap.add_argument("--jobs", type=int, default=1, help="sweep: searches / distillations run at once")
+    ap.add_argument("--augs", type=int, default=8, help="sweep: augmentations per photo (zoo distill --augs)")
+    ap.add_argument("--kp-threshold", type=float, default=0.005,
+                    help="sweep: teacher keypoint threshold (zoo distill; the bundled model's recipe: 0.2)")
+    ap.add_argument("--balance", default="uncertainty", choices=["uncertainty", "sum"],
+                    help="sweep: loss balance (zoo distill; the bundled model's recipe: sum)")
+    ap.add_argument("--warps", type=int, default=3, help="sweep: changed images per held-out photo")
     ap.add_argument("--no-distill", action="store_true", help="sweep: the searches only")
     ap.add_argument("--work", type=Path, default=Path("/tmp/gideon-dnas"))
     ap.add_argument("--json", type=Path, help="also write the result as JSON")
     args = ap.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
+    if args.part == "figure":
+        if not args.from_json or not args.svg:
+            ap.error("figure needs --from SWEEP.json and --svg OUT.svg")
+        args.svg.write_text(curve_svg(json.loads(args.from_json.read_text())))
+        return
     import torch
 
     torch.set_num_threads(1)
@@ -180,25 +363,31 @@ def main() -> None:
         sys.path.insert(0, str(Path(__file__).parent))
         from eval_large import photo_sources
 
-        searches = [run_search(args, float(t), f"{float(t):g}ms") for t in args.targets.split(",")]
+        from gideon_deploy.target import load_target
+        from gideon_deploy.zoo.search.costtable import build_table
+        from gideon_deploy.zoo.search.space import Space
+
+        build_table(Space(), load_target("stm32n6"), cache=args.work / "cost")   # once, before the jobs
+        targets = [float(t) for t in args.targets.split(",")]
+        searches = pool_map(args.jobs, run_search, [(args, t, f"{t:g}ms") for t in targets])
         if args.no_distill:
             if args.json:
                 args.json.write_text(json.dumps({"searches": searches}, indent=1, sort_keys=True, default=str))
             return
-        dataset = load_dataset(synthetic=photo_sources(held_out=True), warps=3)
-        students = [distill_eval(args, "zoo-gideon", None, dataset)]
-        students += [distill_eval(args, f"{r['target_ms']:g}ms", Path(r["arch_json"]), dataset) for r in searches]
-        result = {"searches": searches, "students": students}
-        print("| student | blocks | latency (ms) | peak (B) | weights (B) | val det | val desc | Rep i/v | MMA@3 i/v |")
-        print("|---|---|---|---|---|---|---|---|---|")
-        blocks = {f"{r['target_ms']:g}ms": r["blocks"] for r in searches}
-        for st in students:
-            c = st["compile"]
-            figs = " | ".join(f"{c[k]:,}" if c.get("exit_code") == 0 else "-"
-                              for k in ("latency_ms", "peak_bytes", "weights_bytes"))
-            print(f"| {st['student']} | {blocks.get(st['student'], 'zoo default')} | {figs} | {st['val_det']:.4f} | "
-                  f"{st['val_desc']:.4f} | {st['rep_i']:.3f} / {st['rep_v']:.3f} | "
-                  f"{st['mma3_i']:.3f} / {st['mma3_v']:.3f} |")
+        seeds = [int(x) for x in (args.seeds or str(args.seed)).split(",")]
+        calls = [(args, "zoo-gideon", None, sd) for sd in seeds]
+        calls += [(args, f"{r['target_ms']:g}ms", Path(r["arch_json"]), sd) for r in searches for sd in seeds]
+        students = pool_map(args.jobs, distill_one, calls)
+        dataset = load_dataset(synthetic=photo_sources(held_out=True), warps=args.warps)
+        teacher_run = float_run(TEACHER, dataset)
+        pooled = evaluate_students(students, dataset, teacher_run)
+        t = teacher_run.summary(0)
+        result = {"searches": searches, "students": students, "pooled_vs_zoo": pooled,
+                  "recipe": {"augs": args.augs, "kp_threshold": args.kp_threshold, "balance": args.balance},
+                  "teacher": {k: t[k] for k in FIGURES}, "distill_steps": args.distill_steps,
+                  "search_steps": args.steps, "warps": args.warps}
+        print_sweep(searches, students, pooled)
+        print("\nteacher: " + ", ".join(f"{k} {t[k]:.3f}" for k in FIGURES))
     if args.json:
         args.json.write_text(json.dumps(result, indent=1, sort_keys=True, default=str))
 
