@@ -16,12 +16,17 @@ for 2-channel ones). Per augmented sample the targets are:
 
 ``build_targets`` computes them once for a list of samples and caches them in an
 .npz named by a hash of the teacher file, the photos and the augmentation
-settings, so a resumed or repeated run reuses them.
+settings, so a resumed or repeated run reuses them. The file is written under a
+name of its own in the same folder and renamed into place, so runs that share a
+cache folder and compute the same targets at once each finish (the last rename
+wins, with the same bytes) and no reader sees a partial file.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import tempfile
 from pathlib import Path
 from typing import Callable
 
@@ -114,7 +119,12 @@ def build_targets(teacher: Teacher, make_sample: Callable[[int], np.ndarray], n:
     out = {"images": np.stack(images), "keypoints": np.stack(kps), "descriptors": np.stack(descs)}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_name(cache.name + ".tmp.npz")
-        np.savez(tmp, **out)
-        tmp.replace(cache)
+        fd, tmp = tempfile.mkstemp(dir=cache.parent, prefix=cache.name + ".", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **out)
+            os.replace(tmp, cache)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     return out
