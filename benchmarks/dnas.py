@@ -30,7 +30,8 @@ synthetic set of benchmarks/eval_large.py (17 photos, --warps changed images
 each): the validation losses against the teacher (focal detection, relational
 KL), Rep / MMA@3 / MS with their 95 % intervals, the teacher agreement (the
 share of the student's best 1000 points within 1 px of one of the teacher's,
-eval/agreement.py, with its interval), and each found network's paired change
+eval/agreement.py, with its interval; beside it what uniformly random points would
+get, and the bundled Gideon's, as references), and each found network's paired change
 against the zoo Gideon of the same seed (the same pairs resampled, bootstrap.py),
 per seed and over the seeds pooled. --jobs N runs N searches or distillations
 at once (one torch thread each).
@@ -55,6 +56,7 @@ from gideon_deploy.paths import shared_dir
 SHARED = shared_dir()
 TEACHER = SHARED / "models" / "alike-t_192x256.onnx"
 PHOTOS = SHARED / "images" / "train"
+BUNDLED = Path(__file__).resolve().parent.parent / "gideon_deploy" / "zoo" / "weights" / "gideon_default.onnx"
 
 
 def pct(a: float, b: float) -> float:
@@ -222,6 +224,38 @@ def pooled_change(runs, bases, seed: int) -> dict:
     return out
 
 
+def chance_agreement(teacher_run) -> float:
+    """The teacher agreement of points placed uniformly at random: the mean share of the
+    image within DISTANCE of one of the teacher's points (integer pixels; eval/agreement.py)."""
+    import numpy as np
+
+    from gideon_deploy.eval.agreement import DISTANCE, KEEP
+
+    shares = []
+    h, w = 192, 256
+    r = int(DISTANCE)
+    offsets = [(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= DISTANCE ** 2]
+    for xy in teacher_run.frames_xy.values():
+        mask = np.zeros((h, w), bool)
+        pts = np.round(np.asarray(xy, np.float64).reshape(-1, 2)[:KEEP]).astype(np.int64)
+        for dx, dy in offsets:
+            x, y = pts[:, 0] + dx, pts[:, 1] + dy
+            ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+            mask[y[ok], x[ok]] = True
+        shares.append(mask.mean())
+    return float(np.mean(shares))
+
+
+def reference_row(path: Path, dataset, teacher_run) -> dict:
+    """The bundled Gideon through the same evaluation (not distilled here: a reference)."""
+    from gideon_deploy.eval.agreement import run_agreement
+
+    run = float_run(path, dataset)
+    summ, ag = run.summary(0), run_agreement(run, teacher_run, 0)
+    return {"onnx": str(path), **{k: summ[k] for k in FIGURES}, "ci": {k: summ["ci"][k] for k in FIGURES},
+            "teacher_agreement": ag["keypoints"], "teacher_agreement_ci": ag["keypoints_ci"]}
+
+
 def evaluate_students(rows: list[dict], dataset, teacher_run) -> dict:
     """Float figures, teacher agreement and the paired changes against the zoo Gideon."""
     from gideon_deploy.eval.agreement import run_agreement
@@ -382,12 +416,18 @@ def main() -> None:
         teacher_run = float_run(TEACHER, dataset)
         pooled = evaluate_students(students, dataset, teacher_run)
         t = teacher_run.summary(0)
-        result = {"searches": searches, "students": students, "pooled_vs_zoo": pooled,
+        bundled = reference_row(BUNDLED, dataset, teacher_run)
+        chance = chance_agreement(teacher_run)
+        result = {"bundled_gideon": bundled, "teacher_agreement_chance": chance,"searches": searches, "students": students, "pooled_vs_zoo": pooled,
                   "recipe": {"augs": args.augs, "kp_threshold": args.kp_threshold, "balance": args.balance},
                   "teacher": {k: t[k] for k in FIGURES}, "distill_steps": args.distill_steps,
                   "search_steps": args.steps, "warps": args.warps}
         print_sweep(searches, students, pooled)
         print("\nteacher: " + ", ".join(f"{k} {t[k]:.3f}" for k in FIGURES))
+        print("bundled Gideon (reference): teacher agreement "
+              f"{bundled['teacher_agreement']:.3f} {_ci(bundled['teacher_agreement_ci'])}, "
+              + ", ".join(f"{k} {bundled[k]:.3f}" for k in FIGURES))
+        print(f"teacher agreement of uniformly random points: {chance:.3f}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=1, sort_keys=True, default=str))
 
