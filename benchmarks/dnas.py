@@ -335,7 +335,8 @@ def curve_svg(result: dict) -> str:
                              highlight=tag == "zoo-gideon"))
         chart = step_chart(pts, f"{label}, mean over seeds, against predicted latency (red: zoo Gideon)",
                            "predicted latency on the STM32N6 (ms)", label, height=h,
-                           markers=((9.0, "9.0 ms (paper)"),))
+                           markers=((9.0, "9.0 ms (paper)"),),
+                           x_min=0.9 * min(p.x for p in pts))
         charts.append(chart.replace('<svg xmlns="http://www.w3.org/2000/svg" ',
                                     f'<svg y="{len(charts) * h}" ', 1))
     width = 1000

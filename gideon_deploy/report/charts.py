@@ -67,11 +67,13 @@ class Point:
 
 
 def step_chart(points: list[Point], title: str, x_label: str, y_label: str, width: int = 1000,
-               height: int = 300, markers: tuple[tuple[float, str], ...] = ()) -> str:
-    """Points joined in x order (a frontier), the highlighted ones larger and red, vertical marker lines."""
+               height: int = 300, markers: tuple[tuple[float, str], ...] = (), x_min: float = 0.0) -> str:
+    """Points joined in x order (a frontier), the highlighted ones larger and red, vertical marker lines.
+
+    The x axis runs from ``x_min`` (default 0) to 5 % past the largest x."""
     left, right, top, bottom = 80, 20, 30, 40
     xs = [p.x for p in points] + [m[0] for m in markers]
-    x0, x1 = 0.0, max(xs + [1e-12]) * 1.05
+    x0, x1 = x_min, max(xs + [x_min + 1e-12]) * 1.05
     ys = [p.y for p in points]
     y0, y1 = (min(ys) * 0.98, max(ys) * 1.02) if ys else (0.0, 1.0)
     y1 = y1 if y1 > y0 else y0 + 1.0
@@ -92,6 +94,7 @@ def step_chart(points: list[Point], title: str, x_label: str, y_label: str, widt
            f'<text x="{left - 6}" y="{top - 8}" text-anchor="middle">{escape(y_label)}</text>',
            f'<text x="{left - 4}" y="{py(y0) + 4:.1f}" text-anchor="end">{y0:.3g}</text>',
            f'<text x="{left - 4}" y="{py(y1) + 4:.1f}" text-anchor="end">{y1:.3g}</text>',
+           f'<text x="{px(x0):.1f}" y="{height - bottom + 14}">{x0:.4g}</text>',
            f'<text x="{px(x1):.1f}" y="{height - bottom + 14}" text-anchor="end">{x1:.4g}</text>']
     ordered = sorted(points, key=lambda p: p.x)
     if len(ordered) > 1:
