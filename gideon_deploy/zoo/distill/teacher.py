@@ -123,6 +123,7 @@ def build_targets(teacher: Teacher, make_sample: Callable[[int], np.ndarray], n:
         try:
             with os.fdopen(fd, "wb") as f:
                 np.savez(f, **out)
+            os.chmod(tmp, 0o644)          # mkstemp's 0600 would hide the cache from other users
             os.replace(tmp, cache)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
