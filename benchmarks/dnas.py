@@ -186,24 +186,10 @@ def float_run(model: Path | str, dataset):
     return run_models(dataset, m.size, m, parse_threshold("adaptive"), m.metadata_threshold)
 
 
-def paired_change(run, base, seed: int) -> dict:
-    """figure -> [change %, 95 % interval] of ``run`` against ``base`` over the same pairs."""
-    import numpy as np
-
-    from gideon_deploy.eval.bootstrap import change_ci
-    from gideon_deploy.eval.protocol import KINDS
-
-    out = {}
-    for kind, key in KINDS:
-        for name in ("rep", "mma3", "ms"):
-            q, seqs = run.values(kind, name)
-            f, _ = base.values(kind, name)
-            out[f"{name}_{key}"] = [float(100.0 * (np.mean(q) / np.mean(f) - 1.0)), change_ci(q, f, seqs, seed)]
-    return out
-
-
 def pooled_change(runs, bases, seed: int) -> dict:
-    """As paired_change with the seeds' pairs side by side (sequence names made per seed)."""
+    """figure -> [change %, 95 % interval] of ``runs`` against ``bases`` (run i against base i over
+    the same pairs), the runs' pairs side by side, each sequence a cluster of its own run
+    (eval.evaluate.compare_rows does this for one pair of runs; here also pooled over seeds)."""
     import numpy as np
 
     from gideon_deploy.eval.bootstrap import change_ci
@@ -224,7 +210,7 @@ def pooled_change(runs, bases, seed: int) -> dict:
     return out
 
 
-def chance_agreement(teacher_run) -> float:
+def chance_agreement(teacher_run, size: tuple[int, int]) -> float:
     """The teacher agreement of points placed uniformly at random: the mean share of the
     image within DISTANCE of one of the teacher's points (integer pixels; eval/agreement.py)."""
     import numpy as np
@@ -232,7 +218,7 @@ def chance_agreement(teacher_run) -> float:
     from gideon_deploy.eval.agreement import DISTANCE, KEEP
 
     shares = []
-    h, w = 192, 256
+    h, w = size
     r = int(DISTANCE)
     offsets = [(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= DISTANCE ** 2]
     for xy in teacher_run.frames_xy.values():
@@ -246,34 +232,31 @@ def chance_agreement(teacher_run) -> float:
     return float(np.mean(shares))
 
 
-def reference_row(path: Path, dataset, teacher_run) -> dict:
-    """The bundled Gideon through the same evaluation (not distilled here: a reference)."""
+def run_figures(run, teacher_run, seed: int) -> dict:
+    """FIGURES with their intervals and the teacher agreement of one student's run."""
     from gideon_deploy.eval.agreement import run_agreement
 
-    run = float_run(path, dataset)
-    summ, ag = run.summary(0), run_agreement(run, teacher_run, 0)
-    return {"onnx": str(path), **{k: summ[k] for k in FIGURES}, "ci": {k: summ["ci"][k] for k in FIGURES},
+    summ, ag = run.summary(seed), run_agreement(run, teacher_run, seed)
+    return {**{k: summ[k] for k in FIGURES}, "ci": {k: summ["ci"][k] for k in FIGURES},
             "teacher_agreement": ag["keypoints"], "teacher_agreement_ci": ag["keypoints_ci"]}
+
+
+def reference_row(path: Path, dataset, teacher_run) -> dict:
+    """The bundled Gideon through the same evaluation (not distilled here: a reference)."""
+    return {"onnx": str(path), **run_figures(float_run(path, dataset), teacher_run, 0)}
 
 
 def evaluate_students(rows: list[dict], dataset, teacher_run) -> dict:
     """Float figures, teacher agreement and the paired changes against the zoo Gideon."""
-    from gideon_deploy.eval.agreement import run_agreement
-
     runs = {}
     for r in rows:
-        run = float_run(r["onnx"], dataset)
-        runs[(r["student"], r["seed"])] = run
-        summ = run.summary(r["seed"])
-        r.update({k: summ[k] for k in FIGURES})
-        r["ci"] = {k: summ["ci"][k] for k in FIGURES}
-        ag = run_agreement(run, teacher_run, r["seed"])
-        r["teacher_agreement"], r["teacher_agreement_ci"] = ag["keypoints"], ag["keypoints_ci"]
+        runs[(r["student"], r["seed"])] = run = float_run(r["onnx"], dataset)
+        r.update(run_figures(run, teacher_run, r["seed"]))
     pooled = {}
     for r in rows:
         base = runs.get(("zoo-gideon", r["seed"]))
         if r["student"] != "zoo-gideon" and base is not None:
-            r["vs_zoo"] = paired_change(runs[(r["student"], r["seed"])], base, r["seed"])
+            r["vs_zoo"] = pooled_change([runs[(r["student"], r["seed"])]], [base], r["seed"])
     for tag in sorted({r["student"] for r in rows} - {"zoo-gideon"}):
         seeds = sorted(s for (t, s) in runs if t == tag and ("zoo-gideon", s) in runs)
         if seeds:
@@ -303,15 +286,14 @@ def print_sweep(searches: list[dict], students: list[dict], pooled: dict) -> Non
               f"{st['val_det']:.4f} | {st['val_desc']:.4f} | {st['teacher_agreement']:.3f} "
               f"{_ci(st['teacher_agreement_ci'])} | {st['rep_i']:.3f} / {st['rep_v']:.3f} | "
               f"{st['mma3_i']:.3f} / {st['mma3_v']:.3f} | {st['ms_i']:.3f} / {st['ms_v']:.3f} |")
-    keys = ("rep_i", "rep_v", "mma3_i", "mma3_v", "ms_i", "ms_v")
     print("\nChange against the zoo Gideon of the same seed (paired 95 % interval):\n")
-    print("| student | seed | " + " | ".join(keys) + " |")
-    print("|---|---|" + "---|" * len(keys))
+    print("| student | seed | " + " | ".join(FIGURES) + " |")
+    print("|---|---|" + "---|" * len(FIGURES))
     for st in students:
         if "vs_zoo" in st:
-            print(f"| {st['student']} | {st['seed']} | " + " | ".join(_chg(st["vs_zoo"][k]) for k in keys) + " |")
+            print(f"| {st['student']} | {st['seed']} | " + " | ".join(_chg(st["vs_zoo"][k]) for k in FIGURES) + " |")
     for tag, p in pooled.items():
-        print(f"| {tag} | {','.join(map(str, p['seeds']))} pooled | " + " | ".join(_chg(p[k]) for k in keys) + " |")
+        print(f"| {tag} | {','.join(map(str, p['seeds']))} pooled | " + " | ".join(_chg(p[k]) for k in FIGURES) + " |")
 
 
 CURVE = (("rep_i", "Rep (illumination)"), ("mma3_i", "MMA@3 (illumination)"), ("rep_v", "Rep (viewpoint)"),
@@ -398,6 +380,7 @@ def main() -> None:
         sys.path.insert(0, str(Path(__file__).parent))
         from eval_large import photo_sources
 
+        from gideon_deploy.eval.runners import OrtModel
         from gideon_deploy.target import load_target
         from gideon_deploy.zoo.search.costtable import build_table
         from gideon_deploy.zoo.search.space import Space
@@ -418,8 +401,9 @@ def main() -> None:
         pooled = evaluate_students(students, dataset, teacher_run)
         t = teacher_run.summary(0)
         bundled = reference_row(BUNDLED, dataset, teacher_run)
-        chance = chance_agreement(teacher_run)
-        result = {"bundled_gideon": bundled, "teacher_agreement_chance": chance,"searches": searches, "students": students, "pooled_vs_zoo": pooled,
+        chance = chance_agreement(teacher_run, OrtModel(TEACHER).size)
+        result = {"bundled_gideon": bundled, "teacher_agreement_chance": chance, "searches": searches,
+                  "students": students, "pooled_vs_zoo": pooled,
                   "recipe": {"augs": args.augs, "kp_threshold": args.kp_threshold, "balance": args.balance},
                   "teacher": {k: t[k] for k in FIGURES}, "distill_steps": args.distill_steps,
                   "search_steps": args.steps, "warps": args.warps}
