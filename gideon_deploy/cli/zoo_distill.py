@@ -69,6 +69,12 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
               help="AdamW learning rate at the start (ReduceLROnPlateau halves it).")
 @click.option("--init", type=click.Path(dir_okay=False),
               help="Start from this trained student ONNX (same options; fine-tuning) instead of seeded weights.")
+@click.option("--qat", type=click.Choice(["teacher", "self"]),
+              help="Quantization-aware fine-tuning through int8 rounding, on the teacher's targets or (self, "
+                   "with --init) on the start's own float32 outputs; the written weights are int8-rounded.")
+@click.option("--qat-grids", type=click.Choice(["deployment", "running"]), default="deployment", show_default=True,
+              help="QAT activation grids: those compile gives the start (bundled calibration photos), "
+                   "or each tensor's running extremes in training.")
 @click.option("--seed", type=NON_NEGATIVE, default=0, show_default=True, help="Seed of the student and the data.")
 @click.option("--threads", type=COUNT, default=2, show_default=True, help="torch threads.")
 @click.option("--checkpoint", type=click.Path(file_okay=False),
@@ -78,7 +84,8 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
               help="Architecture JSON from `zoo search`: the student (instead of the student options).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, lr, init, seed, threads, checkpoint, heatmap_output, desc_output, arch_path,
+                threshold_rule, lr, init, qat, qat_grids, seed, threads, checkpoint, heatmap_output, desc_output,
+                arch_path,
                 **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
     from ..zoo.distill import DistillConfig, distill
@@ -86,7 +93,7 @@ def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp
     cfg = DistillConfig(steps=steps, batch=batch, seed=seed, crop=crop or None, augs=augs,
                         val_every=val_every, threads=threads, kp_threshold=kp_threshold,
                         balance=balance, warp_border=warp_border, threshold_rule=threshold_rule,
-                        init=init, lr=lr)
+                        init=init, lr=lr, qat=qat, qat_grids=qat_grids)
     options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
     as_usage_error(parse_options, "gideon", **options)
     arch = None

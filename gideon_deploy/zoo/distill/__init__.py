@@ -104,6 +104,9 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
                   "threshold_calibration": summary["threshold_calibration"], "ema_threshold": summary["ema_threshold"]}
     if summary["init"] is not None:
         provenance["init"] = summary["init"]
+    if cfg.qat is not None:
+        provenance["qat"] = cfg.qat
+        provenance["qat_grids"] = cfg.qat_grids
     data, fig = student_onnx(trainer.model, options, summary["adaptive_threshold"], provenance, arch)
     fig["path"] = str(write_atomically(output, data))
     fig["bytes"] = len(data)

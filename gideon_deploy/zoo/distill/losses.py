@@ -93,6 +93,13 @@ def relational_kl(student: torch.Tensor, teacher: torch.Tensor, tau: float = TAU
     return kl.mean()
 
 
+def cell_kl(student_logits: torch.Tensor, reference_logits: torch.Tensor) -> torch.Tensor:
+    """Mean over cells and batch of KL(softmax(reference) || softmax(student)) along the 65 cell channels."""
+    log_q = torch.log_softmax(student_logits, dim=1)
+    log_p = torch.log_softmax(reference_logits, dim=1)
+    return (log_p.exp() * (log_p - log_q)).sum(1).mean()
+
+
 class UncertaintyWeights(nn.Module):
     """Kendall et al.: sum_i exp(-s_i) L_i + s_i with learned log-variances s_i."""
 

@@ -70,6 +70,8 @@ class DistillConfig:
     warp_border: str = "constant"
     threshold_rule: str = "density"
     init: str | None = None
+    qat: str | None = None                  # quantization-aware fine-tuning (qat.py): "teacher" or "self"
+    qat_grids: str = "deployment"           # its activation grids: compile's on the start, or "running" extremes
     student: dict[str, Any] = field(default_factory=dict)
     arch: dict[str, Any] | None = None      # an architecture JSON (zoo search): the student instead of Gideon
 
@@ -127,7 +129,22 @@ def batch_losses(model, x, kp, tdesc):
     return focal_loss(heat, kp), relational_kl(out.descriptors, tdesc), heat
 
 
-def validate(model, pool: dict[str, np.ndarray], chunk: int = 4) -> tuple[float, float]:
+def self_losses(model, reference, x):
+    """QAT against the float32 start: cell KL of the detector logits, relational KL of the descriptors."""
+    import torch
+
+    from ..gideon import heatmap_from_logits
+    from .losses import cell_kl, relational_kl
+
+    with torch.no_grad():
+        ref = reference.forward_train(x)
+    out = model.forward_train(x)
+    return cell_kl(out.logits, ref.logits), relational_kl(out.descriptors, ref.descriptors), \
+        heatmap_from_logits(out.logits)
+
+
+def validate(model, pool: dict[str, np.ndarray], chunk: int = 4, reference=None) -> tuple[float, float]:
+    """Mean detector and descriptor losses on ``pool`` at full size (against ``reference``'s outputs if given)."""
     import torch
 
     was = model.training
@@ -139,7 +156,7 @@ def validate(model, pool: dict[str, np.ndarray], chunk: int = 4) -> tuple[float,
             x = torch.from_numpy(pool["images"][s:s + chunk, None].astype(np.float32) / np.float32(255.0))
             kp = torch.from_numpy(pool["keypoints"][s:s + chunk].astype(np.float32))
             td = torch.from_numpy(pool["descriptors"][s:s + chunk].astype(np.float32))
-            ld, lr, _ = batch_losses(model, x, kp, td)
+            ld, lr, _ = batch_losses(model, x, kp, td) if reference is None else self_losses(model, reference, x)
             det += float(ld) * len(x)
             desc += float(lr) * len(x)
     model.train(was)
@@ -170,6 +187,22 @@ class Trainer:
         else:
             self.model = build("gideon", **cfg.student)
         self.init = None if cfg.init is None else load_student_onnx(self.model, cfg.init, cfg.student)
+        self.reference = None
+        if cfg.qat is not None:
+            import copy
+
+            from .qat import QAT_GRIDS, QAT_TARGETS, prepare_qat
+
+            if cfg.qat not in QAT_TARGETS:
+                raise BadInputError(f"--qat {cfg.qat}: choose one of {', '.join(QAT_TARGETS)}")
+            if cfg.qat == "self":
+                if cfg.init is None:
+                    raise BadInputError("--qat self tunes a trained student to its own float32 outputs; "
+                                        "give it with --init")
+                self.reference = copy.deepcopy(self.model).eval().requires_grad_(False)
+            if cfg.qat_grids not in QAT_GRIDS:
+                raise BadInputError(f"--qat-grids {cfg.qat_grids}: choose one of {', '.join(QAT_GRIDS)}")
+            prepare_qat(self.model, self._deployment_grids() if cfg.qat_grids == "deployment" else None)
         self.model.train()
         self.weights = UncertaintyWeights(2)
         self.opt = torch.optim.AdamW([
@@ -181,11 +214,33 @@ class Trainer:
         self.step = 0
         self.history: list[dict] = []
 
+    def _deployment_grids(self) -> dict:
+        """The int8 grids `compile` gives the start's activations (bundled calibration photos)."""
+        import tempfile
+
+        from ...quant import default_calibration_source
+        from . import student_onnx
+        from .qat import deployment_grids
+
+        arch = None
+        if self.cfg.arch is not None:
+            from ..search.space import arch_from_json
+
+            arch = arch_from_json(self.cfg.arch)
+        data, _ = student_onnx(self.model, self.cfg.student, None, {"teacher": "qat-start"}, arch)
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "start.onnx"
+            path.write_bytes(data)
+            return deployment_grids(self.model, path, default_calibration_source())
+
     def train_step(self, pool, rng) -> dict:
         import torch
 
         x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
-        ld, lr, heat = batch_losses(self.model, x, kp, td)
+        if self.reference is not None:
+            ld, lr, heat = self_losses(self.model, self.reference, x)
+        else:
+            ld, lr, heat = batch_losses(self.model, x, kp, td)
         loss = self.weights(ld, lr) if self.cfg.balance == "uncertainty" else ld + lr
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -197,9 +252,23 @@ class Trainer:
         return {"loss": float(loss.detach()), "det": float(ld.detach()), "desc": float(lr.detach())}
 
     def state(self, key: str) -> dict:
-        return {"key": key, "step": self.step, "model": self.model.state_dict(),
-                "weights": self.weights.state_dict(), "opt": self.opt.state_dict(),
-                "sched": self.sched.state_dict(), "ema": self.ema.level, "history": self.history}
+        state = {"key": key, "step": self.step, "model": self.model.state_dict(),
+                 "weights": self.weights.state_dict(), "opt": self.opt.state_dict(),
+                 "sched": self.sched.state_dict(), "ema": self.ema.level, "history": self.history}
+        if self.cfg.qat is not None:
+            from .qat import observer_state
+
+            state["qat_ranges"] = observer_state(self.model)
+        return state
+
+    def finish(self) -> None:
+        """Eval mode; a QAT student gets its int8-rounded weights and computes in float32 again."""
+        self.model.eval()
+        if self.cfg.qat is not None:
+            from .qat import release_qat, snap_weights
+
+            release_qat(self.model)
+            snap_weights(self.model)
 
     def load(self, state: dict) -> None:
         self.model.load_state_dict(state["model"])
@@ -209,6 +278,10 @@ class Trainer:
         self.ema.level = state["ema"]
         self.step = int(state["step"])
         self.history = list(state["history"])
+        if self.cfg.qat is not None:
+            from .qat import load_observer_state
+
+            load_observer_state(self.model, state["qat_ranges"])
 
 
 def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
@@ -217,6 +290,9 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
         d.pop(k)
     if d["arch"] is None:                               # keys of the Gideon students stay as they were
         d.pop("arch")
+    if d["qat"] is None:                                # keys of runs without QAT stay as they were
+        d.pop("qat")
+        d.pop("qat_grids")
     if d["init"] is None:
         d.pop("init")
     else:                                               # the starting weights by content, not by path
@@ -280,7 +356,7 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
     while trainer.step < cfg.steps:
         last = trainer.train_step(pool, np.random.default_rng([cfg.seed, 1, trainer.step]))
         if trainer.step % cfg.val_every == 0 or trainer.step == cfg.steps:
-            vd, vr = validate(trainer.model, val)
+            vd, vr = validate(trainer.model, val, reference=trainer.reference)
             trainer.sched.step(vd + vr)
             trainer.history.append({"step": trainer.step, "val_det": vd, "val_desc": vr, "val": vd + vr,
                                     "lr": trainer.opt.param_groups[0]["lr"], **last})
@@ -288,7 +364,7 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
                 save_checkpoint(checkpoint, trainer.state(key))
         if progress:
             progress("training", trainer.step, cfg.steps, last)
-    trainer.model.eval()
+    trainer.finish()
     calibration = calibrated_threshold(trainer.model, val)
     ema = trainer.ema.threshold
     summary = {"photos": len(photos), "train_photos": len(train_idx), "val_photos": len(val_idx),
