@@ -22,6 +22,11 @@
   and a checkpoint is written (``checkpoint.pt`` in the checkpoint folder,
   atomically) if a folder was given. A run started with an existing checkpoint
   of the same configuration resumes from it (``steps`` may be raised).
+- ``qat`` (qat.py): the student trains through the int8 rounding; "teacher"
+  keeps these losses, "self" replaces them by the cell KL of the logits and the
+  relational KL of the descriptors against a frozen float32 copy of the start
+  (``init``), in training and validation; at the end the rounded weights are
+  written back (Trainer.finish). The grids' state is in the checkpoint.
 - The adaptive threshold: losses.AdaptiveThreshold over every training image's
   student heatmap (the paper's EMA); at the end, by default (``threshold_rule=
   "density"``), the threshold calibrated on the validation samples to the
