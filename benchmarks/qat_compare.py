@@ -74,8 +74,7 @@ def compute_run(model: str, variant: str, warps: int, calib: str, threshold: str
 
 
 def main(argv=None) -> int:
-    from gideon_deploy.eval.agreement import run_agreement
-    from gideon_deploy.eval.bootstrap import change_ci
+    from gideon_deploy.eval.evaluate import compare_rows
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", action="append", required=True, help="NAME=PATH (repeat)")
@@ -99,31 +98,32 @@ def main(argv=None) -> int:
     runs = {k: pickle.loads(p.read_bytes()) for k, p in tasks.items()}
 
     def change(a, b):
-        out = {}
-        for kind, key, name in FIGURES:
-            q, seqs = a.values(kind, name)
-            f, _ = b.values(kind, name)
-            out[f"{name}_{key}"] = (100.0 * (q.mean() / f.mean() - 1.0), change_ci(q, f, seqs, 0))
-        return out
+        """eval.evaluate.compare_rows of run ``a`` against the float32 run ``b``: delta_pct, delta_ci_pct, agreement."""
+        row = a.summary(0)
+        compare_rows(row, a, b, b.summary(0), 0)
+        return row
 
     head = " | ".join(f"{n}({k.upper()})" for _, k, n in FIGURES)
     print(f"held-out synthetic set, {args.warps} warps, threshold {args.threshold}, calibration {args.calib}; "
           f"base = {base} ({models[base]})\n")
     print(f"| model | variant | {head} | keypoint agreement |")
     print("|---|---|" + "---:|" * (len(FIGURES) + 1))
+    keys = [f"{n}_{k}" for _, k, n in FIGURES]
     for name in models:
         fp, q8 = runs[(name, "float32")], runs[(name, "int8")]
+        own = change(q8, fp)
         for variant, run in (("float32", fp), ("int8", q8)):
             s = run.summary(0)
-            cells = " | ".join(f"{s[f'{n}_{k}']:.3f}" for _, k, n in FIGURES)
-            agree = run_agreement(q8, fp)["keypoints"] if variant == "int8" else None
+            cells = " | ".join(f"{s[k]:.3f}" for k in keys)
+            agree = own["agreement"]["keypoints"] if variant == "int8" else None
             print(f"| {name} | {variant} | {cells} | {'' if agree is None else f'{agree:.3f}'} |")
-        rows = [("int8 vs own float32", change(q8, fp))]
+        rows = [("int8 vs own float32", own)]
         if name != base:
             rows.append((f"int8 vs {base} float32", change(q8, runs[(base, "float32")])))
             rows.append((f"float32 vs {base} float32", change(fp, runs[(base, "float32")])))
         for label, ch in rows:
-            cells = " | ".join(f"{v:+.2f} % [{ci[0]:+.2f}, {ci[1]:+.2f}]" for v, ci in ch.values())
+            cells = " | ".join(f"{ch['delta_pct'][k]:+.2f} % [{ch['delta_ci_pct'][k][0]:+.2f}, "
+                               f"{ch['delta_ci_pct'][k][1]:+.2f}]" for k in keys)
             print(f"| {name} | {label} | {cells} | |")
     return 0
 
