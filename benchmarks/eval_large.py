@@ -103,14 +103,23 @@ def ratios(student: dict, teacher: dict) -> list[str]:
     return lines + [""]
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def data_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options that choose the models and the synthetic set (shared with agreement_floor.py)."""
     ap.add_argument("--models", default="gideon,alike-t")
     ap.add_argument("--warps", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--limit", type=int)
-    ap.add_argument("--calib", default=str(SHARED / "images" / "calib"))
     ap.add_argument("--held-out", action="store_true")
+
+
+def load_data(args):
+    return load_dataset(synthetic=photo_sources(args.held_out), seed=args.seed, limit=args.limit, warps=args.warps)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    data_arguments(ap)
+    ap.add_argument("--calib", default=str(SHARED / "images" / "calib"))
     ap.add_argument("--no-int8", action="store_true")
     ap.add_argument("--observer", help="calibration observer of the int8 row (default: the product default)")
     ap.add_argument("--gideon", type=Path, help="another Gideon ONNX in place of the bundled one")
@@ -119,7 +128,7 @@ def main(argv=None) -> int:
     if args.gideon:
         MODELS["gideon"] = args.gideon
     args.out.mkdir(parents=True, exist_ok=True)
-    data = load_dataset(synthetic=photo_sources(args.held_out), seed=args.seed, limit=args.limit, warps=args.warps)
+    data = load_data(args)
     results = {}
     for name in args.models.split(","):
         start = time.perf_counter()

@@ -30,6 +30,9 @@ from .options import COUNT, NON_NEGATIVE, THRESHOLD, input_shape_option, parse_i
 @click.option("--ort-int8", is_flag=True, help="Add onnxruntime's quantize_static (QDQ, per-channel MinMax) row.")
 @click.option("--calib", type=click.Path(file_okay=False),
               help="Calibration photos for --ort-int8 (default: the --int8 folder, else the bundled photos).")
+@click.option("--noise-floor", is_flag=True,
+              help="Add a float32 row on inputs moved by one grey level (seeded): the change and agreement "
+                   "an imperceptible input noise gives, to read the int8 row's against.")
 @click.option("--no-orb", is_flag=True, help="Leave out the ORB baseline row.")
 @click.option("--heatmap-output", help="Name of the detector output (default: detected).")
 @click.option("--desc-output", help="Name of the descriptor output (default: detected).")
@@ -37,7 +40,7 @@ from .options import COUNT, NON_NEGATIVE, THRESHOLD, input_shape_option, parse_i
 @click.option("--per-pair", is_flag=True, help="Include every pair's figures in the JSON.")
 @input_shape_option
 def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, limit, warps: int, bootstrap_seed: int, int8,
-             threshold: str, ort_int8: bool, calib, no_orb: bool, heatmap_output, desc_output, json_path,
+             threshold: str, ort_int8: bool, calib, noise_floor: bool, no_orb: bool, heatmap_output, desc_output, json_path,
              per_pair: bool, input_shapes) -> None:
     """The HPatches figures (Rep, MMA, MS, Cor per kind, 95 % intervals) for MODEL, float32 against int8."""
     from ..eval.evaluate import evaluate, format_table, load_dataset
@@ -50,7 +53,7 @@ def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, limit, warps: in
     result = evaluate(model, dataset, int8=int8, threshold=threshold, ort_int8=ort_int8,
                       orb=not no_orb, calib=calib, input_shapes=parse_input_shapes(input_shapes),
                       heatmap_output=heatmap_output, desc_output=desc_output, details=per_pair,
-                      bootstrap_seed=bootstrap_seed, progress=lambda msg: click.echo(f"running {msg} ...", err=True))
+                      bootstrap_seed=bootstrap_seed, noise_floor=noise_floor, progress=lambda msg: click.echo(f"running {msg} ...", err=True))
     click.echo(format_table(result))
     if json_path:
         write_atomically(json_path, json.dumps(result, indent=2, sort_keys=True) + "\n", "--json")

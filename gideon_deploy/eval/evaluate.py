@@ -1,8 +1,9 @@
 """``evaluate(model, dataset, int8=...)``: the paper's table for one model, float32 against int8.
 
 Rows: float32 (onnxruntime on the original model), int8 (our quantizer and
-int8 interpreter), optionally ort_int8 (onnxruntime's quantize_static), and
-ORB. Each row holds, per kind (``_i`` illumination, ``_v`` viewpoint; None for
+int8 interpreter), optionally ort_int8 (onnxruntime's quantize_static),
+optionally float32_dither (float32 on inputs moved by one grey level,
+perturb.py: the network's own floor for the quantized rows' changes), and ORB. Each row holds, per kind (``_i`` illumination, ``_v`` viewpoint; None for
 a kind without pairs), ``rep``, ``mma1``/``mma2``/``mma3`` (mean matching
 accuracy at 1/2/3 px), ``ms`` (matching score) and ``cor``, their 95 %
 intervals under ``ci`` (bootstrap.py), the descriptor spread and timing. The
@@ -23,6 +24,7 @@ from .agreement import run_agreement
 from .bootstrap import change_ci
 from .keypoints import parse_threshold
 from .orb import OrbDetector
+from .perturb import Dithered
 from .protocol import KINDS, PAIR_FIGURES, Run, run_detector, run_models
 from .runners import OrtModel, ort_quantize
 
@@ -96,12 +98,13 @@ def evaluate(model_path: str | Path, dataset: Dataset | str | Path, int8: Any = 
              calib: str | Path | None = None, input_shapes: dict | None = None,
              heatmap_output: str | None = None, desc_output: str | None = None,
              details: bool = False, progress: Callable[[str], None] | None = None,
-             bootstrap_seed: int = 0) -> dict:
+             bootstrap_seed: int = 0, noise_floor: bool = False) -> dict:
     """The table for one model as a dict (keys float32/int8/ort_int8/orb -> rep_i, ..., cor_v).
 
     ``int8``: None (no int8 row), a QDQ .onnx path, a calibration folder, or a
     ``(qgraph, params)`` pair already quantized. ``threshold``: 0.005, 0.1, 0.3,
     any value in [0, 1] or "adaptive". ``bootstrap_seed`` seeds the intervals.
+    ``noise_floor`` adds the float32_dither row.
     """
     optional_import("cv2", "eval", "the evaluation (warps, homographies, ORB)")
     ds = _as_dataset(dataset)
@@ -120,6 +123,11 @@ def evaluate(model_path: str | Path, dataset: Dataset | str | Path, int8: Any = 
     result["layout"] = {"heatmap": model.layout.heatmap, "heatmap_kind": model.layout.heatmap_kind,
                         "descriptors": model.layout.descriptors, "cell": model.layout.cell,
                         "family": model.layout.family}
+    if noise_floor:
+        say("float32 on inputs dithered by one grey level (onnxruntime)")
+        run = run_models(ds, model.size, Dithered(model), thr, model.metadata_threshold)
+        result["float32_dither"] = _row(run, details, seed)
+        compare_rows(result["float32_dither"], run, fp, result["float32"], seed)
     if int8 is not None:
         say("int8 (gideon-deploy interpreter)")
         run, source = _int8_run(model_path, model, ds, int8, thr, input_shapes)
@@ -174,7 +182,7 @@ def _int8_run(model_path, model: OrtModel, ds: Dataset, int8: Any, thr, input_sh
     return run_models(ds, model.size, extractor, thr, model.metadata_threshold), source
 
 
-ROWS = (("float32", "float32"), ("int8", "int8"), ("ort_int8", "ort-int8"), ("orb", "ORB"))
+ROWS = (("float32", "float32"), ("float32_dither", "f32 +-1 grey"), ("int8", "int8"), ("ort_int8", "ort-int8"), ("orb", "ORB"))
 
 
 def _fmt(v: float | None) -> str:
