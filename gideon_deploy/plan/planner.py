@@ -119,7 +119,10 @@ def plan_graph(graph: Graph, target: Target, tile: str = "auto", beam: int | Non
                share_io: bool = True) -> Plan:
     """The memory plan of a (quantized) graph on ``target`` (see the module docstring);
     ``scratch``: op -> kernel scratch bytes (the code generator's back end); ``share_io``
-    False: no tensor reuses the bytes of a graph input or output (liveness.compute_lifetimes)."""
+    False: no tensor reuses the bytes of a graph input or output (liveness.compute_lifetimes).
+    The default here is True (intermediates may reuse them, as ST's internal-RAM figures count
+    them; the planner tests' hand-computed peaks assume it); pipeline.plan_model, and so every
+    command, defaults to False (compile --share-io), and passes it explicitly."""
     if tile not in TILE_MODES:
         raise BadInputError(f"--tile {tile!r}: choose one of {list(TILE_MODES)}")
     planner = Planner(graph, target, beam, weights_policy, scratch, share_io)
