@@ -169,6 +169,7 @@ class Build:
     backend: Any = None            # codegen.backend.Backend: the kernel library (chosen once, up front)
     dropin: Any = None             # codegen.dropin.DropIn: the C name, arena mode, weight placement
     share_io: bool = False         # intermediates may reuse the input/output bytes (--share-io)
+    kp_threshold: float | str = "model"   # the C post-processing's threshold (--kp-threshold)
     log: Callable[[str], None] = print
     graph: Graph | None = None
     from_qdq: bool = False         # the model is QDQ: its scales are kept, no calibration
@@ -180,6 +181,7 @@ class Build:
     estimate: Any = None
     generated: Any = None
     verification: dict | None = None
+    keypoints: dict | None = None  # the C post-processing's parameters, when the model has a heatmap
     sizes: dict | None = None
     stack: dict | None = None      # size_report.json's "stack" (codegen/stack.py)
     seconds: dict[str, float] = field(default_factory=dict)
@@ -197,6 +199,7 @@ def stage_load(b: Build) -> None:
     from .frontend import load_model
 
     b.graph = load_model(str(b.model), input_shapes=b.input_shapes or None)
+    keypoint_threshold(b)   # a bad metadata threshold fails here, before any work
     b.from_qdq = is_qdq(b.graph)
     if b.from_qdq:
         b.log(f"{b.model.name} is already quantized (QDQ): keeping its scales and zero points, "
@@ -341,12 +344,32 @@ def stage_estimate(b: Build) -> None:
                                   f"{b.budgets['latency_ms']:.3f} ms")
 
 
+def keypoint_threshold(b: Build) -> tuple[float | str, str]:
+    """(the C post-processing's threshold, where it comes from): ``--kp-threshold model`` takes the
+    model's metadata adaptive_threshold (the one eval applies), else the default 0.005."""
+    from .codegen.postprocess import DEFAULT_THRESHOLD
+    from .eval.keypoints import METADATA_KEY, metadata_threshold_value
+
+    if b.kp_threshold != "model":
+        return (b.kp_threshold if b.kp_threshold == "adaptive" else float(b.kp_threshold)), "--kp-threshold"
+    value = metadata_threshold_value(b.graph.metadata, str(b.model))
+    if value is None:
+        return DEFAULT_THRESHOLD, f"default: the model has no {METADATA_KEY} metadata"
+    return value, f"the model's metadata {METADATA_KEY}"
+
+
 def stage_codegen(b: Build) -> None:
     from .codegen.compile import write_build, write_size_report
+    from .codegen.postprocess import keypoint_config
 
     cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
-    b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost, backend=b.backend,
-                              dropin=b.dropin, share_io=b.share_io)
+    threshold, source = keypoint_threshold(b)
+    b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost, threshold=threshold,
+                              backend=b.backend, dropin=b.dropin, share_io=b.share_io)
+    kp = keypoint_config(b.qgraph, threshold)
+    if kp["enabled"]:
+        b.keypoints = {"threshold": kp["threshold"], "threshold_source": source, "threshold_level": kp["threshold_level"],
+                       "top_k": kp["top_k"], "nms_radius": kp["radius"], "border": kp["border"]}
     report = write_size_report(b.out, b.generated.arenas, b.dropin.arena == "static")
     b.sizes, b.stack = report.get("sizes"), report.get("stack")
 
@@ -403,6 +426,8 @@ def summary_of(b: Build) -> dict[str, Any]:
                             "largest": frames[0]["function"] if frames else None}
     s["c"] = {"name": b.dropin.name, "arena": b.dropin.arena, "weights_in_sram": b.dropin.weights_in_sram,
               "share_io": b.share_io}
+    if b.keypoints:
+        s["keypoints"] = dict(b.keypoints)
     s["verification"] = b.verification or {"identical": None, "note": "not run (pass --verify)"}
     return s
 
@@ -429,6 +454,10 @@ def format_summary(s: Mapping[str, Any]) -> str:
         rows.append(("C", f"BUILD/c, prefix {s['c']['name']}_, arena {s['c']['arena']}"
                           + (", weights in SRAM" if s["c"]["weights_in_sram"] else "")
                           + (", io shared" if s["c"]["share_io"] else "")))
+    if s.get("keypoints"):
+        k = s["keypoints"]
+        rows.append(("keypoints (C)", f"threshold {_score(k['threshold'])} ({k['threshold_source']}), top-K {k['top_k']}, "
+                                      f"NMS {2 * k['nms_radius'] + 1}x{2 * k['nms_radius'] + 1}, border {k['border']}"))
     if s.get("worst_sqnr_db") is not None:
         hint = "" if s.get("observer") == "percentile" else "; try --observer percentile"
         low = f" (LOW: see quant_report.json low_sqnr_ops{hint})" if s["worst_sqnr_db"] < LOW_SQNR_DB else ""
@@ -455,7 +484,7 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
                   stop_after: str | None = None, dump_ir: str | Path | None = None, force: bool = False,
                   kernels: str | None = None, cmsis_nn: str | Path | None = None,
                   cmsis_core: str | Path | None = None, name: str | None = None, arena: str = "static",
-                  weights_in_sram: bool = False, share_io: bool = False,
+                  weights_in_sram: bool = False, share_io: bool = False, kp_threshold: float | str = "model",
                   log: Callable[[str], None] = print) -> dict[str, Any]:
     """Run the stages into a temporary folder beside ``out_dir``, then move it into place.
 
@@ -463,7 +492,8 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
     ``cmsis_core`` (else CMSIS_NN_PATH / CMSIS_CORE_PATH) choose the C kernel library.
     ``name`` (default: from the model file name) prefixes the C symbols of BUILD/c; ``arena``
     "static" or "external" (NAME_init_arena); ``weights_in_sram``: weights copied from flash
-    by NAME_init(); ``share_io``: intermediates may reuse the input/output bytes.
+    by NAME_init(); ``share_io``: intermediates may reuse the input/output bytes; ``kp_threshold``:
+    the keypoint threshold of the C post-processing ("model", "adaptive" or a score in [0, 1]).
 
     A failure at any stage (or an interrupt) leaves ``out_dir`` as it was: the
     temporary folder is removed and a previous good build is never touched.
@@ -489,7 +519,8 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
     b = Build(model=Path(model), out=tmp, target=target,
               input_shapes=input_shapes, calibration=Path(calibration) if calibration else None,
               samples=samples, observer=observer, tile=tile, profile=profile, budgets=dict(budgets or {}),
-              dump_ir=dump, verify_on=verify_on, backend=backend, dropin=dropin, share_io=bool(share_io), log=log)
+              dump_ir=dump, verify_on=verify_on, backend=backend, dropin=dropin, share_io=bool(share_io),
+              kp_threshold=_kp_threshold(kp_threshold), log=log)
     try:
         _write(tmp / BUILD_MARKER, MARKER_TEXT)
         for name, stage in STAGES:
@@ -508,6 +539,18 @@ def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "
         log(line)
     summary = dict(summary, seconds=b.seconds, build=str(out))
     return summary
+
+
+def _score(threshold: str) -> str:
+    return threshold if threshold == "adaptive" else f"{float(threshold):g}"
+
+
+def _kp_threshold(value: float | str) -> float | str:
+    if value in ("model", "adaptive"):
+        return value
+    from .eval.keypoints import parse_threshold
+
+    return parse_threshold(value)
 
 
 def _replace_dir(new: Path, final: Path) -> None:

@@ -6,7 +6,7 @@ import click
 from .. import pipeline
 from ..plan.planner import TILE_MODES
 from ..codegen.dropin import check_name
-from .options import COUNT, LIMIT_MS, SIZE, as_usage_error, input_shape_option, kernel_options, parse_input_shapes
+from .options import COUNT, KP_THRESHOLD, LIMIT_MS, SIZE, as_usage_error, input_shape_option, kernel_options, parse_input_shapes
 
 
 @click.command("compile")
@@ -52,11 +52,15 @@ from .options import COUNT, LIMIT_MS, SIZE, as_usage_error, input_shape_option, 
 @click.option("--share-io", is_flag=True,
               help="Let intermediate tensors reuse the bytes of the inputs and outputs (a smaller arena; "
                    "a run then overwrites its input).")
+@click.option("--kp-threshold", type=KP_THRESHOLD, default="model", show_default=True,
+              help="Keypoint score threshold of the generated C post-processing: model (the model's "
+                   "metadata adaptive_threshold, as eval uses it; 0.005 without one), adaptive (the "
+                   "per-frame EMA) or a score in [0, 1].")
 @kernel_options
 @input_shape_option
 def compile_cmd(model, target_name, out_dir, calibration, samples, observer, tile, profile, budget_activations,
                 budget_weights, budget_latency_ms, verify_on, stop_after, dump_ir, force, name, arena,
-                weights_in_sram, share_io, kernels, cmsis_nn, cmsis_core, input_shapes) -> None:
+                weights_in_sram, share_io, kp_threshold, kernels, cmsis_nn, cmsis_core, input_shapes) -> None:
     """Compile MODEL (float ONNX) to int8 C: fold, quantize, plan, estimate, generate (and verify)."""
     if name is not None:
         as_usage_error(check_name, name)
@@ -66,7 +70,7 @@ def compile_cmd(model, target_name, out_dir, calibration, samples, observer, til
         model, out_dir, target_name, input_shapes=parse_input_shapes(input_shapes), calibration=calibration,
         samples=samples, observer=observer, tile=tile, profile=profile, budgets=budgets, verify_on=verify_on,
         stop_after=stop_after, dump_ir=dump_ir, force=force, kernels=kernels, cmsis_nn=cmsis_nn, cmsis_core=cmsis_core,
-        name=name, arena=arena, weights_in_sram=weights_in_sram, share_io=share_io,
+        name=name, arena=arena, weights_in_sram=weights_in_sram, share_io=share_io, kp_threshold=kp_threshold,
         log=lambda line: click.echo(line, err=True))
     click.echo(pipeline.format_summary(summary), nl=False)
     click.echo("seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["seconds"].items()))

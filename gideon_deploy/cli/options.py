@@ -69,11 +69,21 @@ class ThresholdType(click.ParamType):
         return str(value)
 
 
+class KeypointThresholdType(ThresholdType):
+    """compile's keypoint threshold: ``model`` (the model's own), ``adaptive`` or a number in [0, 1]."""
+
+    name = "KP_THRESHOLD"
+
+    def convert(self, value: Any, param, ctx) -> str:
+        return "model" if str(value) == "model" else super().convert(value, param, ctx)
+
+
 SIZE = SizeType()
 LIMIT_MS = FiniteFloat(positive=True)
 FINITE = FiniteFloat()
 UNIT_INTERVAL = FiniteFloat(0.0, 1.0)
 THRESHOLD = ThresholdType()
+KP_THRESHOLD = KeypointThresholdType()
 COUNT = click.IntRange(min=1)          # -n, --samples, --limit, --steps ...
 NON_NEGATIVE = click.IntRange(min=0)   # seeds, --report-samples, --crop
 

@@ -227,6 +227,21 @@ def adaptive_level(frames: Iterable[np.ndarray]) -> int:
     return a
 
 
+def metadata_threshold_value(meta, source: str = "the model") -> float | None:
+    """The trained threshold under METADATA_KEY of a model's metadata (a str -> str map), if any."""
+    if METADATA_KEY not in meta:
+        return None
+    try:
+        value = float(meta[METADATA_KEY])
+    except ValueError:
+        raise BadInputError(f"{source}: metadata {METADATA_KEY}={meta[METADATA_KEY]!r} is not a number; "
+                            "set it to a probability in [0, 1] or remove it") from None
+    if not 0.0 <= value <= 1.0:
+        raise BadInputError(f"{source}: metadata {METADATA_KEY}={value} is outside [0, 1]; "
+                            "set it to a probability in [0, 1] or remove it")
+    return value
+
+
 def parse_threshold(value: str | float) -> float | str:
     """'adaptive' or a float in [0, 1] (the paper's fixed ones are 0.005, 0.1, 0.3)."""
     if isinstance(value, str) and value.strip().lower() == "adaptive":

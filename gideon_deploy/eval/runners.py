@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import BadInputError, UnsupportedModelError
 from .adapters import Layout, decode_heatmap, descriptor_map, detect_layout, prepare_input
 from .datasets import list_images, read_image
-from .keypoints import METADATA_KEY, fixed_point_scores
+from .keypoints import fixed_point_scores, metadata_threshold_value
 from .protocol import Frame
 
 
@@ -62,18 +62,9 @@ def model_input(session, input_shapes: dict | None = None, source: str = "the mo
     return inp.name, int(shape[1]), (int(shape[2]), int(shape[3]))
 
 
-def metadata_threshold(session) -> float | None:
+def metadata_threshold(session, source: str = "the model") -> float | None:
     """The model's trained adaptive threshold (metadata_props 'adaptive_threshold'), if any."""
-    meta = session.get_modelmeta().custom_metadata_map
-    if METADATA_KEY not in meta:
-        return None
-    try:
-        value = float(meta[METADATA_KEY])
-    except ValueError:
-        raise BadInputError(f"metadata {METADATA_KEY}={meta[METADATA_KEY]!r} is not a number") from None
-    if not 0.0 <= value <= 1.0:
-        raise BadInputError(f"metadata {METADATA_KEY}={value} is outside [0, 1]")
-    return value
+    return metadata_threshold_value(session.get_modelmeta().custom_metadata_map, source)
 
 
 class OrtModel:
@@ -86,7 +77,7 @@ class OrtModel:
         source = "the quantized model" if isinstance(model, bytes) else str(model)
         self.input_name, self.channels, self.size = model_input(self.session, input_shapes, source)
         self.output_names = [o.name for o in self.session.get_outputs()]
-        self.metadata_threshold = metadata_threshold(self.session)
+        self.metadata_threshold = metadata_threshold(self.session, source)
         self._names = (heatmap_output, desc_output)
         self.layout = layout
 

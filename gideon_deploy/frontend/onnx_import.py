@@ -28,6 +28,7 @@ from .evaluate import evaluate, foldable
 HANDLERS = {**ops_nn.HANDLERS, **ops_elementwise.HANDLERS, **ops_tensor.HANDLERS}
 SUPPORTED_OPS = tuple(sorted(set(HANDLERS) | {"Constant"}))
 MIN_OPSET, MAX_OPSET = 7, 21
+KEPT_METADATA = ("adaptive_threshold",)  # metadata_props carried into Graph.metadata (compile's keypoint threshold)
 MAX_ELEMENTS = 1 << 27  # per tensor: 128 Mi elements (512 MiB in float32)
 
 
@@ -77,10 +78,11 @@ def load_proto(model: onnx.ModelProto, input_shapes: Mapping[str, tuple] | None 
     for name in outputs:
         if name not in tensors:
             raise BadInputError(f"{source}: graph output {name!r} is never produced")
+    metadata = {"source": source, "opset": str(opset), "producer": model.producer_name}
+    metadata.update({p.key: p.value for p in model.metadata_props if p.key in KEPT_METADATA})
     graph = Graph(tensors=_referenced(tensors, ops, inputs, outputs), ops=tuple(ops),
                   inputs=tuple(vi.name for vi in inputs), outputs=outputs,
-                  name=g.name or Path(source).stem,
-                  metadata={"source": source, "opset": str(opset), "producer": model.producer_name})
+                  name=g.name or Path(source).stem, metadata=metadata)
     return graph.verify()
 
 

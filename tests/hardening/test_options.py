@@ -39,6 +39,8 @@ USAGE_CASES = [
     ("compile", ["-o", "{tmp}/B", "--budget-latency-ms", "nan"], ["--budget-latency-ms"]),
     ("compile", ["-o", "{tmp}/B", "--samples", "0"], ["--samples", "0"]),
     ("compile", ["-o", "{tmp}/B", "--samples", "-2"], ["--samples"]),
+    ("compile", ["-o", "{tmp}/B", "--kp-threshold", "abc"], ["--kp-threshold", "'abc'"]),
+    ("compile", ["-o", "{tmp}/B", "--kp-threshold", "-0.1"], ["--kp-threshold"]),
     ("quantize", ["-o", "{tmp}/q.qdq.onnx", "--samples", "0"], ["--samples"]),
     ("quantize", ["-o", "{tmp}/q.qdq.onnx", "--sqnr-threshold", "nan"], ["--sqnr-threshold", "finite"]),
     ("quantize", ["-o", "{tmp}/q.qdq.onnx", "--sqnr-threshold", "inf"], ["--sqnr-threshold"]),
