@@ -237,6 +237,7 @@ def stage_quantize(b: Build) -> None:
     b.quant_report = {k: v for k, v in report.items() if k != "calibration_seconds"}
     (b.out / "model.qdq.onnx").write_bytes(export_qdq(b.qgraph).SerializeToString())
     _write(b.out / "quant_report.json", report_json(b.quant_report))
+    b.keypoints = keypoint_summary(b)
     if b.dump_ir is not None:
         _write(b.dump_ir / "zz_int8.txt", b.qgraph.to_text())
 
@@ -267,6 +268,7 @@ def stage_import_qdq(b: Build) -> None:
     b.quant_report["ort_agreement"] = qdq_file_agreement(b.model, b.qgraph, b.params)
     (b.out / "model.qdq.onnx").write_bytes(export_qdq(b.qgraph).SerializeToString())
     _write(b.out / "quant_report.json", report_json(b.quant_report))
+    b.keypoints = keypoint_summary(b)
     if b.dump_ir is not None:
         _write(b.dump_ir / "zz_int8.txt", b.qgraph.to_text())
 
@@ -358,18 +360,36 @@ def keypoint_threshold(b: Build) -> tuple[float | str, str]:
     return value, f"the model's metadata {METADATA_KEY}"
 
 
-def stage_codegen(b: Build) -> None:
-    from .codegen.compile import write_build, write_size_report
+def keypoint_summary(b: Build) -> dict | None:
+    """The C post-processing's parameters and, for a calibrated model, its keypoint agreement with
+    float32 on the first calibration inputs (quant/kpcheck.py); None without a heatmap output."""
     from .codegen.postprocess import keypoint_config
 
-    cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
     threshold, source = keypoint_threshold(b)
+    kp = keypoint_config(b.qgraph, threshold)
+    if not kp["enabled"]:
+        return None
+    out = {"threshold": kp["threshold"], "threshold_source": source, "threshold_level": kp["threshold_level"],
+           "top_k": kp["top_k"], "nms_radius": kp["radius"], "border": kp["border"]}
+    if b.folded is not None:
+        from .quant import default_calibration_source
+        from .quant.calibrate import input_shape
+        from .quant.data import iter_calibration
+        from .quant.kpcheck import SAMPLES, keypoint_check
+
+        calib = b.calibration or default_calibration_source()
+        samples = list(iter_calibration(calib, input_shape(b.folded), samples=SAMPLES))
+        out["int8_vs_float32"] = keypoint_check(b.folded, b.qgraph, b.params, samples, kp, threshold)
+    return out
+
+
+def stage_codegen(b: Build) -> None:
+    from .codegen.compile import write_build, write_size_report
+
+    cost = {layer.name: layer.time_us * 1e-6 for layer in b.estimate.layers}
+    threshold, _ = keypoint_threshold(b)
     b.generated = write_build(b.out, b.qgraph, b.params, b.plan, b.target, cost, threshold=threshold,
                               backend=b.backend, dropin=b.dropin, share_io=b.share_io)
-    kp = keypoint_config(b.qgraph, threshold)
-    if kp["enabled"]:
-        b.keypoints = {"threshold": kp["threshold"], "threshold_source": source, "threshold_level": kp["threshold_level"],
-                       "top_k": kp["top_k"], "nms_radius": kp["radius"], "border": kp["border"]}
     report = write_size_report(b.out, b.generated.arenas, b.dropin.arena == "static")
     b.sizes, b.stack = report.get("sizes"), report.get("stack")
 
@@ -458,6 +478,11 @@ def format_summary(s: Mapping[str, Any]) -> str:
         k = s["keypoints"]
         rows.append(("keypoints (C)", f"threshold {_score(k['threshold'])} ({k['threshold_source']}), top-K {k['top_k']}, "
                                       f"NMS {2 * k['nms_radius'] + 1}x{2 * k['nms_radius'] + 1}, border {k['border']}"))
+        c = k.get("int8_vs_float32") or {}
+        if c.get("agreement") is not None:
+            floor = "" if c.get("floor") is None else f" (float32 under one grey level of input noise: {c['floor']:.2f})"
+            rows.append(("  int8 keypoints", f"{c['agreement']:.2f} within 1 px of float32's on {c['samples']} "
+                                             f"calibration inputs{floor}"))
     if s.get("worst_sqnr_db") is not None:
         hint = "" if s.get("observer") == "percentile" else "; try --observer percentile"
         low = f" (LOW: see quant_report.json low_sqnr_ops{hint})" if s["worst_sqnr_db"] < LOW_SQNR_DB else ""

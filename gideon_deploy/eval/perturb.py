@@ -25,14 +25,24 @@ from typing import Callable
 import numpy as np
 
 
+def _steps(a: np.ndarray, draw: int) -> np.ndarray:
+    """d in {-1, 0, +1} per element, seeded by a's bytes and shape (and ``draw`` when > 0)."""
+    digest = hashlib.sha256(a.tobytes() + (str(a.shape) + (f"/{draw}" if draw else "")).encode()).digest()
+    return np.random.default_rng(int.from_bytes(digest[:8], "little")).integers(-1, 2, a.shape)
+
+
 def dither(img: np.ndarray, draw: int = 0) -> np.ndarray:
     """``img`` (uint8) with every pixel moved by -1, 0 or +1 grey level, seeded by its own bytes."""
     if img.dtype != np.uint8:
         raise TypeError(f"dither expects a uint8 image, got {img.dtype}")
-    salt = str(img.shape) + (f"/{draw}" if draw else "")
-    digest = hashlib.sha256(img.tobytes() + salt.encode()).digest()
-    step = np.random.default_rng(int.from_bytes(digest[:8], "little")).integers(-1, 2, img.shape)
-    return np.clip(img.astype(np.int16) + step, 0, 255).astype(np.uint8)
+    return np.clip(img.astype(np.int16) + _steps(img, draw), 0, 255).astype(np.uint8)
+
+
+def dither_unit(x: np.ndarray, draw: int = 0) -> np.ndarray:
+    """A float image in [0, 1] (grey level / 255, as the models read it) moved by d / 255, d in
+    {-1, 0, +1} per pixel, clipped to [0, 1]: ``dither`` for an input that is already scaled."""
+    x = np.asarray(x)
+    return np.clip(x + _steps(x, draw).astype(x.dtype) / x.dtype.type(255.0), 0.0, 1.0).astype(x.dtype)
 
 
 class Dithered:
