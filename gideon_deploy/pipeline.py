@@ -374,11 +374,12 @@ def keypoint_summary(b: Build) -> dict | None:
     if b.folded is not None:
         from .quant import default_calibration_source
         from .quant.calibrate import input_shape
-        from .quant.data import iter_calibration
+        from .quant.data import count_samples, iter_calibration
         from .quant.kpcheck import SAMPLES, keypoint_check
 
         calib = b.calibration or default_calibration_source()
-        samples = list(iter_calibration(calib, input_shape(b.folded), samples=SAMPLES))
+        n = min(SAMPLES, count_samples(calib) or SAMPLES)   # each input once, never a file repeated
+        samples = list(iter_calibration(calib, input_shape(b.folded), samples=n))
         out["int8_vs_float32"] = keypoint_check(b.folded, b.qgraph, b.params, samples, kp, threshold)
     return out
 

@@ -78,3 +78,19 @@ def test_dither_unit_moves_each_value_by_at_most_one_grey_level():
     assert set(np.unique(steps[inside])) == {-1.0, 0.0, 1.0}
     assert y.dtype == np.float32 and y.min() >= 0.0 and y.max() <= 1.0
     assert np.array_equal(dither_unit(x), y) and not np.array_equal(dither_unit(x, 1), y)
+
+
+def test_a_small_calibration_set_is_measured_once_per_input(tmp_path):
+    from gideon_deploy.imageio import encode_png
+
+    calib = tmp_path / "calib"
+    calib.mkdir()
+    rng = np.random.default_rng(1)
+    for i in range(2):
+        (calib / f"{i}.png").write_bytes(encode_png(rng.integers(0, 256, (H, W), dtype=np.uint8)))
+    model = tmp_path / "tiny.onnx"
+    onnx.save(tiny_onnx(h=H, w=W), str(model))
+    res = CliRunner().invoke(main, ["compile", str(model), "-o", str(tmp_path / "b"), "--calib", str(calib),
+                                    "--kp-threshold", str(T)])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["keypoints"]["int8_vs_float32"]["samples"] == 2
