@@ -477,11 +477,13 @@ def format_summary(s: Mapping[str, Any]) -> str:
                           + (", io shared" if s["c"]["share_io"] else "")))
     if s.get("keypoints"):
         k = s["keypoints"]
-        rows.append(("keypoints (C)", f"threshold {_score(k['threshold'])} ({k['threshold_source']}), top-K {k['top_k']}, "
-                                      f"NMS {2 * k['nms_radius'] + 1}x{2 * k['nms_radius'] + 1}, border {k['border']}"))
+        window = 2 * k["nms_radius"] + 1
+        rows.append(("keypoints (C)", f"threshold {_score(k['threshold'])} ({k['threshold_source']}), "
+                                      f"top-K {k['top_k']}, NMS {window}x{window}, border {k['border']}"))
         c = k.get("int8_vs_float32") or {}
         if c.get("agreement") is not None:
-            floor = "" if c.get("floor") is None else f" (float32 under one grey level of input noise: {c['floor']:.2f})"
+            floor = ("" if c.get("floor") is None
+                     else f" (float32 under one grey level of input noise: {c['floor']:.2f})")
             rows.append(("  int8 keypoints", f"{c['agreement']:.2f} within 1 px of float32's on {c['samples']} "
                                              f"calibration inputs{floor}"))
     if s.get("worst_sqnr_db") is not None:

@@ -6,7 +6,8 @@ import click
 from .. import pipeline
 from ..plan.planner import TILE_MODES
 from ..codegen.dropin import check_name
-from .options import COUNT, KP_THRESHOLD, LIMIT_MS, SIZE, as_usage_error, input_shape_option, kernel_options, parse_input_shapes
+from .options import (COUNT, KP_THRESHOLD, LIMIT_MS, SIZE, as_usage_error, input_shape_option, kernel_options,
+                      parse_input_shapes)
 
 
 @click.command("compile")

@@ -40,8 +40,8 @@ from .options import COUNT, NON_NEGATIVE, THRESHOLD, input_shape_option, parse_i
 @click.option("--per-pair", is_flag=True, help="Include every pair's figures in the JSON.")
 @input_shape_option
 def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, limit, warps: int, bootstrap_seed: int, int8,
-             threshold: str, ort_int8: bool, calib, noise_floor: bool, no_orb: bool, heatmap_output, desc_output, json_path,
-             per_pair: bool, input_shapes) -> None:
+             threshold: str, ort_int8: bool, calib, noise_floor: bool, no_orb: bool, heatmap_output, desc_output,
+             json_path, per_pair: bool, input_shapes) -> None:
     """The HPatches figures (Rep, MMA, MS, Cor per kind, 95 % intervals) for MODEL, float32 against int8."""
     from ..eval.evaluate import evaluate, format_table, load_dataset
 
@@ -53,7 +53,8 @@ def eval_cmd(model: str, hpatches, pairs, synthetic, seed: int, limit, warps: in
     result = evaluate(model, dataset, int8=int8, threshold=threshold, ort_int8=ort_int8,
                       orb=not no_orb, calib=calib, input_shapes=parse_input_shapes(input_shapes),
                       heatmap_output=heatmap_output, desc_output=desc_output, details=per_pair,
-                      bootstrap_seed=bootstrap_seed, noise_floor=noise_floor, progress=lambda msg: click.echo(f"running {msg} ...", err=True))
+                      bootstrap_seed=bootstrap_seed, noise_floor=noise_floor,
+                      progress=lambda msg: click.echo(f"running {msg} ...", err=True))
     click.echo(format_table(result))
     if json_path:
         write_atomically(json_path, json.dumps(result, indent=2, sort_keys=True) + "\n", "--json")

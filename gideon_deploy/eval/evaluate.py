@@ -3,7 +3,8 @@
 Rows: float32 (onnxruntime on the original model), int8 (our quantizer and
 int8 interpreter), optionally ort_int8 (onnxruntime's quantize_static),
 optionally float32_dither (float32 on inputs moved by one grey level,
-perturb.py: the network's own floor for the quantized rows' changes), and ORB. Each row holds, per kind (``_i`` illumination, ``_v`` viewpoint; None for
+perturb.py: the network's own floor for the quantized rows' changes), and ORB.
+Each row holds, per kind (``_i`` illumination, ``_v`` viewpoint; None for
 a kind without pairs), ``rep``, ``mma1``/``mma2``/``mma3`` (mean matching
 accuracy at 1/2/3 px), ``ms`` (matching score) and ``cor``, their 95 %
 intervals under ``ci`` (bootstrap.py), the descriptor spread and timing. The
@@ -182,7 +183,8 @@ def _int8_run(model_path, model: OrtModel, ds: Dataset, int8: Any, thr, input_sh
     return run_models(ds, model.size, extractor, thr, model.metadata_threshold), source
 
 
-ROWS = (("float32", "float32"), ("float32_dither", "f32 +-1 grey"), ("int8", "int8"), ("ort_int8", "ort-int8"), ("orb", "ORB"))
+ROWS = (("float32", "float32"), ("float32_dither", "f32 +-1 grey"), ("int8", "int8"), ("ort_int8", "ort-int8"),
+        ("orb", "ORB"))
 
 
 def _fmt(v: float | None) -> str:
