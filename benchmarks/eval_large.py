@@ -53,11 +53,11 @@ def int8_source(model: Path, calib: str, observer: str | None):
     """The calibration folder (eval's default quantization) or the (qgraph, params) of --observer."""
     if observer is None:
         return calib
-    from gideon_deploy.eval.int8 import _fold
+    from gideon_deploy.quant.prefold import fold_for_int8
     from gideon_deploy.frontend import load_model
     from gideon_deploy.quant import quantize_model
 
-    qgraph, params, _ = quantize_model(_fold(load_model(str(model))), calib, observer=observer, quiet=True,
+    qgraph, params, _ = quantize_model(fold_for_int8(load_model(str(model))), calib, observer=observer, quiet=True,
                                        with_qdq=False)
     return qgraph, params
 

@@ -120,27 +120,10 @@ def load_int8(model: str | Path, source: str | Path, input_shapes: dict | None =
         return qgraph, derive_params(qgraph)
     if not source.is_dir():
         raise BadInputError(f"--int8 {source}: expected a QDQ .onnx file or a folder of calibration images")
-    from .. import quant
+    from ..quant import quantize_model
+    from ..quant.prefold import fold_for_int8
 
-    folded = _fold(load_model(str(model), input_shapes=input_shapes or None))
-    if hasattr(quant, "quantize_model"):
-        qgraph, params, _report = quant.quantize_model(folded, str(source), samples=samples, quiet=True,
-                                                       with_qdq=False)
-        return qgraph, params
-    from ..quant.calibrate import calibrate
-    from ..quant.quantize import quantize_graph
+    folded = fold_for_int8(load_model(str(model), input_shapes=input_shapes or None))
+    qgraph, params, _report = quantize_model(folded, str(source), samples=samples, quiet=True, with_qdq=False)
+    return qgraph, params
 
-    cal = calibrate(folded, source, samples=samples, quiet=True)
-    qgraph = quantize_graph(folded, cal.ranges, softmax_floor=cal.softmax_floor)
-    return qgraph, derive_params(qgraph)
-
-
-def _fold(graph):
-    """The compile pipeline's folding for int8 (quant.prefold.fold_for_int8), else passes.fold_model."""
-    try:
-        from ..quant.prefold import fold_for_int8
-    except ImportError:
-        from ..passes import fold_model
-
-        return fold_model(graph)
-    return fold_for_int8(graph)

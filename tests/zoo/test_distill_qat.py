@@ -193,7 +193,7 @@ def test_deployment_grids_make_the_qat_forward_onnxruntime_qdq_reference(tmp_pat
     is closer to the QDQ model than the float32 forward is."""
     import onnxruntime as ort
 
-    from gideon_deploy.eval.int8 import _fold
+    from gideon_deploy.quant.prefold import fold_for_int8
     from gideon_deploy.frontend import load_model
     from gideon_deploy.imageio import read_image
     from gideon_deploy.quant import default_calibration_source, export_qdq, quantize_model
@@ -204,7 +204,7 @@ def test_deployment_grids_make_the_qat_forward_onnxruntime_qdq_reference(tmp_pat
     start.write_bytes(onnx_bytes(model, 64, 64, {}))
     calib = default_calibration_source()
     grids = deployment_grids(model, start, calib)
-    qgraph, _, _ = quantize_model(_fold(load_model(str(start))), calib, quiet=True, with_qdq=False)
+    qgraph, _, _ = quantize_model(fold_for_int8(load_model(str(start))), calib, quiet=True, with_qdq=False)
     order = [o for op in qgraph.ops for o in op.outputs
              if not qgraph.tensors[o].is_const and qgraph.tensors[o].quant is not None]
     tensor = {n: [o for o in order if o.startswith(onnx_scope(n))][-1] for n in grids if n != INPUT}

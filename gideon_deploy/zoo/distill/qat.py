@@ -129,17 +129,17 @@ def deployment_grids(model, onnx_path, calib) -> dict[str, tuple[float, float]]:
     ``onnx_path``: the model's own export. It is folded and quantized as
     `compile` does (min-max on ``calib``, the Softmax input cut, Concat unions);
     a module's tensor is the last quantized activation inside its ONNX scope
-    (det_out: its Conv output), and its grid is read back from (scale, zp) as
-    [(-128 - zp) s, (127 - zp) s]."""
-    from ...eval.int8 import _fold
+    (det_out: its Conv output), and its grid is read back from (scale, zp) by
+    quant.report.grid_range: [(-128 - zp) s, (127 - zp) s]."""
     from ...frontend import load_model
     from ...quant import quantize_model
+    from ...quant.prefold import fold_for_int8
+    from ...quant.report import grid_range
 
-    qgraph, _, _ = quantize_model(_fold(load_model(str(onnx_path))), calib, quiet=True, with_qdq=False)
+    qgraph, _, _ = quantize_model(fold_for_int8(load_model(str(onnx_path))), calib, quiet=True, with_qdq=False)
     order = [o for op in qgraph.ops for o in op.outputs
              if not qgraph.tensors[o].is_const and qgraph.tensors[o].quant is not None]
-    q = qgraph.tensors[qgraph.inputs[0]].quant
-    grids = {INPUT: ((QMIN - int(q.zero_point)) * float(q.scale), (QMAX - int(q.zero_point)) * float(q.scale))}
+    grids = {INPUT: grid_range(qgraph.tensors[qgraph.inputs[0]].quant)}
     for name, _, rounded in _grid_modules(model):
         if not rounded:
             continue
@@ -147,9 +147,7 @@ def deployment_grids(model, onnx_path, calib) -> dict[str, tuple[float, float]]:
         inside = [o for o in order if o.startswith(scope)]
         if not inside:
             raise BadInputError(f"--qat: no quantized tensor of {name} (scope {scope}) in the folded graph")
-        q = qgraph.tensors[inside[-1]].quant
-        s, zp = float(q.scale), int(q.zero_point)
-        grids[name] = ((QMIN - zp) * s, (QMAX - zp) * s)
+        grids[name] = grid_range(qgraph.tensors[inside[-1]].quant)
     return grids
 
 

@@ -148,6 +148,11 @@ def self_losses(model, reference, x):
         heatmap_from_logits(out.logits)
 
 
+def step_losses(model, reference, x, kp, tdesc):
+    """(det, desc, heatmap): against the teacher's targets, or with a QAT ``reference`` against its outputs."""
+    return batch_losses(model, x, kp, tdesc) if reference is None else self_losses(model, reference, x)
+
+
 def validate(model, pool: dict[str, np.ndarray], chunk: int = 4, reference=None) -> tuple[float, float]:
     """Mean detector and descriptor losses on ``pool`` at full size (against ``reference``'s outputs if given)."""
     import torch
@@ -161,7 +166,7 @@ def validate(model, pool: dict[str, np.ndarray], chunk: int = 4, reference=None)
             x = torch.from_numpy(pool["images"][s:s + chunk, None].astype(np.float32) / np.float32(255.0))
             kp = torch.from_numpy(pool["keypoints"][s:s + chunk].astype(np.float32))
             td = torch.from_numpy(pool["descriptors"][s:s + chunk].astype(np.float32))
-            ld, lr, _ = batch_losses(model, x, kp, td) if reference is None else self_losses(model, reference, x)
+            ld, lr, _ = step_losses(model, reference, x, kp, td)
             det += float(ld) * len(x)
             desc += float(lr) * len(x)
     model.train(was)
@@ -242,10 +247,7 @@ class Trainer:
         import torch
 
         x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
-        if self.reference is not None:
-            ld, lr, heat = self_losses(self.model, self.reference, x)
-        else:
-            ld, lr, heat = batch_losses(self.model, x, kp, td)
+        ld, lr, heat = step_losses(self.model, self.reference, x, kp, td)
         loss = self.weights(ld, lr) if self.cfg.balance == "uncertainty" else ld + lr
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
