@@ -161,7 +161,7 @@ def distill_one(args, tag: str, arch_json: Path | None, seed: int) -> dict:
     name = f"{tag}-s{seed}"
     out = args.work / f"student-{name}.onnx"
     cfg = DistillConfig(steps=args.distill_steps, batch=8, crop=128, augs=args.augs, val_every=50, seed=seed,
-                        threads=1, kp_threshold=args.kp_threshold, balance=args.balance)
+                        threads=1, kp_threshold=args.kp_threshold, balance=args.balance, schedule=args.schedule)
     t0 = time.perf_counter()
     s = distill(TEACHER, [PHOTOS], out, config=cfg, checkpoint=args.work / f"dck-{name}",
                 cache=args.work / "targets", arch=None if arch_json is None else load_arch(arch_json))
@@ -356,6 +356,10 @@ def main() -> None:
                     help="sweep: teacher keypoint threshold (zoo distill; the bundled model's recipe: 0.2)")
     ap.add_argument("--balance", default="uncertainty", choices=["uncertainty", "sum"],
                     help="sweep: loss balance (zoo distill; the bundled model's recipe: sum)")
+    ap.add_argument("--schedule", default="plateau", choices=["plateau", "cosine"],
+                    help="sweep: learning-rate schedule (zoo distill --schedule)")
+    ap.add_argument("--no-zoo", action="store_true",
+                    help="sweep: do not distil the zoo Gideon beside the found networks (no change against it)")
     ap.add_argument("--warps", type=int, default=3, help="sweep: changed images per held-out photo")
     ap.add_argument("--no-distill", action="store_true", help="sweep: the searches only")
     ap.add_argument("--work", type=Path, default=Path("/tmp/gideon-dnas"))
@@ -393,7 +397,7 @@ def main() -> None:
                 args.json.write_text(json.dumps({"searches": searches}, indent=1, sort_keys=True, default=str))
             return
         seeds = [int(x) for x in (args.seeds or str(args.seed)).split(",")]
-        calls = [(args, "zoo-gideon", None, sd) for sd in seeds]
+        calls = [] if args.no_zoo else [(args, "zoo-gideon", None, sd) for sd in seeds]
         calls += [(args, f"{r['target_ms']:g}ms", Path(r["arch_json"]), sd) for r in searches for sd in seeds]
         students = pool_map(args.jobs, distill_one, calls)
         dataset = load_dataset(synthetic=photo_sources(held_out=True), warps=args.warps)
@@ -404,7 +408,8 @@ def main() -> None:
         chance = chance_agreement(teacher_run, OrtModel(TEACHER).size)
         result = {"bundled_gideon": bundled, "teacher_agreement_chance": chance, "searches": searches,
                   "students": students, "pooled_vs_zoo": pooled,
-                  "recipe": {"augs": args.augs, "kp_threshold": args.kp_threshold, "balance": args.balance},
+                  "recipe": {"augs": args.augs, "kp_threshold": args.kp_threshold, "balance": args.balance,
+                             "schedule": args.schedule},
                   "teacher": {k: t[k] for k in FIGURES}, "distill_steps": args.distill_steps,
                   "search_steps": args.steps, "warps": args.warps}
         print_sweep(searches, students, pooled)

@@ -66,7 +66,10 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--threshold-rule", type=click.Choice(["density", "ema"]), default="density", show_default=True,
               help="Exported threshold: calibrated to the teacher's keypoints per validation frame, or the paper's EMA.")
 @click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True,
-              help="AdamW learning rate at the start (ReduceLROnPlateau halves it).")
+              help="AdamW learning rate at the start (the schedule lowers it).")
+@click.option("--schedule", type=click.Choice(["plateau", "cosine"]), default="plateau", show_default=True,
+              help="Learning rate: halved when the validation loss stalls (ReduceLROnPlateau), or a fixed "
+                   "cosine decay over --steps to 1 % (validation only recorded; no resume to more steps).")
 @click.option("--init", type=click.Path(dir_okay=False),
               help="Start from this trained student ONNX (same options; fine-tuning) instead of seeded weights.")
 @click.option("--qat", type=click.Choice(["teacher", "self"]),
@@ -84,7 +87,7 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
               help="Architecture JSON from `zoo search`: the student (instead of the student options).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, lr, init, qat, qat_grids, seed, threads, checkpoint, heatmap_output, desc_output,
+                threshold_rule, lr, schedule, init, qat, qat_grids, seed, threads, checkpoint, heatmap_output, desc_output,
                 arch_path,
                 **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
@@ -93,7 +96,7 @@ def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp
     cfg = DistillConfig(steps=steps, batch=batch, seed=seed, crop=crop or None, augs=augs,
                         val_every=val_every, threads=threads, kp_threshold=kp_threshold,
                         balance=balance, warp_border=warp_border, threshold_rule=threshold_rule,
-                        init=init, lr=lr, qat=qat, qat_grids=qat_grids)
+                        init=init, lr=lr, schedule=schedule, qat=qat, qat_grids=qat_grids)
     options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
     as_usage_error(parse_options, "gideon", **options)
     arch = None

@@ -104,6 +104,8 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
                   "threshold_calibration": summary["threshold_calibration"], "ema_threshold": summary["ema_threshold"]}
     if summary["init"] is not None:
         provenance["init"] = summary["init"]
+    if cfg.schedule != "plateau":
+        provenance["schedule"] = cfg.schedule
     if cfg.qat is not None:
         provenance["qat"] = cfg.qat
         provenance["qat_grids"] = cfg.qat_grids

@@ -22,6 +22,12 @@
   and a checkpoint is written (``checkpoint.pt`` in the checkpoint folder,
   atomically) if a folder was given. A run started with an existing checkpoint
   of the same configuration resumes from it (``steps`` may be raised).
+- ``schedule="cosine"`` replaces the plateau rule by a fixed decay that no
+  validation noise can move: step s (0-based) trains at
+  ``lr_s = lr * (f + (1 - f) * (1 + cos(pi * s / steps)) / 2)``, f = COSINE_FLOOR,
+  from ``lr`` at the first step down to ``f * lr``; validation is then only
+  recorded. The decay depends on ``steps``, so with it ``steps`` is part of the
+  checkpoint's key (a longer run starts afresh).
 - ``qat`` (qat.py): the student trains through the int8 rounding; "teacher"
   keeps these losses, "self" replaces them by the cell KL of the logits and the
   relational KL of the descriptors against a frozen float32 copy of the start
@@ -54,6 +60,16 @@ VAL_EVERY_N = 10
 VAL_AUGS = 2
 CHECKPOINT = "checkpoint.pt"
 BALANCES = ("uncertainty", "sum")
+SCHEDULES = ("plateau", "cosine")
+COSINE_FLOOR = 0.01
+
+
+def cosine_lr(lr: float, step: int, steps: int) -> float:
+    """The learning rate of 0-based step ``step`` of ``steps`` under schedule="cosine"."""
+    import math
+
+    t = min(max(step, 0), steps) / max(steps, 1)
+    return lr * (COSINE_FLOOR + (1.0 - COSINE_FLOOR) * 0.5 * (1.0 + math.cos(math.pi * t)))
 
 
 @dataclass
@@ -69,6 +85,7 @@ class DistillConfig:
     val_every: int = 50
     patience: int = 5
     factor: float = 0.5
+    schedule: str = "plateau"               # or "cosine": a fixed decay over ``steps`` (module docstring)
     threads: int = 2
     kp_threshold: float = DETECTION_THRESHOLD
     balance: str = "uncertainty"
@@ -181,6 +198,8 @@ class Trainer:
 
         if cfg.balance not in BALANCES:
             raise BadInputError(f"--balance {cfg.balance}: choose one of {', '.join(BALANCES)}")
+        if cfg.schedule not in SCHEDULES:
+            raise BadInputError(f"--schedule {cfg.schedule}: choose one of {', '.join(SCHEDULES)}")
         if cfg.threshold_rule not in RULES:
             raise BadInputError(f"--threshold-rule {cfg.threshold_rule}: choose one of {', '.join(RULES)}")
         from .. import build
@@ -293,8 +312,11 @@ class Trainer:
 
 def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
     d = asdict(cfg)
-    for k in ("steps", "threads", "threshold_rule"):   # none of them changes the trained weights
+    for k in ("threads", "threshold_rule"):            # neither changes the trained weights
         d.pop(k)
+    if d["schedule"] == "plateau":                      # nor do steps under the plateau rule; keys stay
+        d.pop("schedule")
+        d.pop("steps")
     if d["arch"] is None:                               # keys of the Gideon students stay as they were
         d.pop("arch")
     if d["qat"] is None:                                # keys of runs without QAT stay as they were
@@ -361,10 +383,14 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
     start, t0 = trainer.step, time.perf_counter()
     last: dict = {}
     while trainer.step < cfg.steps:
+        if cfg.schedule == "cosine":
+            for g in trainer.opt.param_groups:
+                g["lr"] = cosine_lr(cfg.lr, trainer.step, cfg.steps)
         last = trainer.train_step(pool, np.random.default_rng([cfg.seed, 1, trainer.step]))
         if trainer.step % cfg.val_every == 0 or trainer.step == cfg.steps:
             vd, vr = validate(trainer.model, val, reference=trainer.reference)
-            trainer.sched.step(vd + vr)
+            if cfg.schedule == "plateau":
+                trainer.sched.step(vd + vr)
             trainer.history.append({"step": trainer.step, "val_det": vd, "val_desc": vr, "val": vd + vr,
                                     "lr": trainer.opt.param_groups[0]["lr"], **last})
             if checkpoint is not None:
