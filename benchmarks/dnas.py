@@ -308,6 +308,7 @@ def curve_svg(result: dict) -> str:
     for st in result["students"]:
         by.setdefault(st["student"], []).append(st)
     charts, h = [], 260
+    red = " (red: zoo Gideon)" if "zoo-gideon" in by else ""
     for key, label in CURVE:
         pts = []
         for tag, rows in sorted(by.items()):
@@ -315,7 +316,7 @@ def curve_svg(result: dict) -> str:
             mean = sum(r[key] for r in rows) / len(rows)
             pts.append(Point(lat, mean, f"{tag}: {lat:.3f} ms, {label} {mean:.3f} (mean of {len(rows)} seeds)",
                              highlight=tag == "zoo-gideon"))
-        chart = step_chart(pts, f"{label}, mean over seeds, against predicted latency (red: zoo Gideon)",
+        chart = step_chart(pts, f"{label}, mean over seeds, against predicted latency{red}",
                            "predicted latency on the STM32N6 (ms)", label, height=h,
                            markers=((9.0, "9.0 ms (paper)"),),
                            x_min=0.9 * min(p.x for p in pts))
