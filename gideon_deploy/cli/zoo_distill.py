@@ -87,8 +87,8 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
               help="Architecture JSON from `zoo search`: the student (instead of the student options).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, lr, schedule, init, qat, qat_grids, seed, threads, checkpoint, heatmap_output, desc_output,
-                arch_path,
+                threshold_rule, lr, schedule, init, qat, qat_grids, seed, threads, checkpoint, heatmap_output,
+                desc_output, arch_path,
                 **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
     from ..zoo.distill import DistillConfig, distill
