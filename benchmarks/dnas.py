@@ -327,14 +327,30 @@ def curve_svg(result: dict) -> str:
             f'viewBox="0 0 {width} {len(charts) * h}">\n' + "".join(charts) + "</svg>\n")
 
 
+def _exit_with_parent(parent: int) -> None:
+    """Worker initializer: end this worker when the sweep's process is gone (killed, not just
+    interrupted), instead of training on as an orphan into the same checkpoint folders."""
+    import os
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(2.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def pool_map(jobs: int, fn, calls: list[tuple]) -> list:
     """fn(*call) for every call, ``jobs`` at a time in fresh processes (results in call order)."""
     if jobs <= 1:
         return [fn(*c) for c in calls]
     import multiprocessing as mp
+    import os
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as ex:
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_exit_with_parent,
+                             initargs=(os.getpid(),)) as ex:
         futures = [ex.submit(fn, *c) for c in calls]
         return [f.result() for f in futures]
 
