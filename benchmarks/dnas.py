@@ -33,7 +33,10 @@ share of the student's best 1000 points within 1 px of one of the teacher's,
 eval/agreement.py, with its interval; beside it what uniformly random points would
 get, and the bundled Gideon's, as references), and each found network's paired change
 against the zoo Gideon of the same seed (the same pairs resampled, bootstrap.py),
-per seed and over the seeds pooled. --jobs N runs N searches or distillations
+per seed and over the seeds pooled. Then the curve (JSON `curve`): the found networks
+in the order of compiled latency, each figure's mean over the seeds and whether it is
+monotone, and each step to the next network as a pooled paired change with its
+interval (over the pairs) and the number of seeds whose own change is positive. --jobs N runs N searches or distillations
 at once (one torch thread each).
 Everything goes to --work (resumable: the searches and distillations checkpoint).
 
@@ -262,7 +265,51 @@ def evaluate_students(rows: list[dict], dataset, teacher_run) -> dict:
         if seeds:
             pooled[tag] = {"seeds": seeds, **pooled_change([runs[(tag, s)] for s in seeds],
                                                            [runs[("zoo-gideon", s)] for s in seeds], 0)}
-    return pooled
+    return pooled, curve(rows, runs)
+
+
+def curve(rows: list[dict], runs: dict) -> dict:
+    """The found networks' accuracy/latency curve: in the order of their compiled latency, the
+    mean of each figure over the seeds, whether those means are monotone (non-decreasing), and
+    each step (a network against the next cheaper one, pooled over their common seeds, the same
+    pairs resampled together) as a change in % with its paired 95 % interval. That interval
+    resamples the pairs, not the training seeds: beside it, each seed's own change (student
+    against student of the same seed, from their figures) and how many of them are positive."""
+    lat, by = {}, {}
+    for r in rows:
+        if r["student"] != "zoo-gideon" and r["compile"].get("exit_code") == 0:
+            lat.setdefault(r["student"], r["compile"]["latency_ms"])
+            by.setdefault(r["student"], []).append(r)
+    order = sorted(lat, key=lambda t: (lat[t], t))
+    keys = FIGURES + ("teacher_agreement",)
+    means = {k: [sum(r[k] for r in by[t]) / len(by[t]) for t in order] for k in keys}
+    steps = []
+    for lo, hi in zip(order, order[1:]):
+        seeds = sorted(s for (t, s) in runs if t == hi and (lo, s) in runs)
+        if seeds:
+            fig = {(r["student"], r["seed"]): r for r in rows}
+            per_seed = {k: [100.0 * (fig[(hi, s)][k] / fig[(lo, s)][k] - 1.0) for s in seeds] for k in FIGURES}
+            steps.append({"from": lo, "to": hi, "seeds": seeds, "per_seed": per_seed,
+                          "seeds_up": {k: sum(x > 0 for x in v) for k, v in per_seed.items()},
+                          **pooled_change([runs[(hi, s)] for s in seeds], [runs[(lo, s)] for s in seeds], 0)})
+    return {"order": order, "latency_ms": [lat[t] for t in order], "means": means,
+            "monotone": {k: all(a <= b for a, b in zip(v, v[1:])) for k, v in means.items()}, "steps": steps}
+
+
+def print_curve(c: dict) -> None:
+    print("\nThe curve, in the order of compiled latency (mean over seeds; monotone = non-decreasing):\n")
+    print("| figure | " + " | ".join(f"{t} ({ms:.3f} ms)" for t, ms in zip(c["order"], c["latency_ms"]))
+          + " | monotone |")
+    print("|---|" + "---|" * (len(c["order"]) + 1))
+    for k, v in c["means"].items():
+        print(f"| {k} | " + " | ".join(f"{x:.4f}" for x in v) + f" | {'yes' if c['monotone'][k] else 'no'} |")
+    print("\nEach step against the next cheaper network (pooled over the common seeds, paired 95 % interval\n"
+          "over the pairs; then how many seeds' own change is positive):\n")
+    print("| step | seeds | " + " | ".join(FIGURES) + " |")
+    print("|---|---|" + "---|" * len(FIGURES))
+    for st in c["steps"]:
+        print(f"| {st['from']} -> {st['to']} | {','.join(map(str, st['seeds']))} | "
+              + " | ".join(f"{_chg(st[k])}, {st['seeds_up'][k]}/{len(st['seeds'])} up" for k in FIGURES) + " |")
 
 
 def _ci(ci) -> str:
@@ -419,17 +466,18 @@ def main() -> None:
         students = pool_map(args.jobs, distill_one, calls)
         dataset = load_dataset(synthetic=photo_sources(held_out=True), warps=args.warps)
         teacher_run = float_run(TEACHER, dataset)
-        pooled = evaluate_students(students, dataset, teacher_run)
+        pooled, cur = evaluate_students(students, dataset, teacher_run)
         t = teacher_run.summary(0)
         bundled = reference_row(BUNDLED, dataset, teacher_run)
         chance = chance_agreement(teacher_run, OrtModel(TEACHER).size)
         result = {"bundled_gideon": bundled, "teacher_agreement_chance": chance, "searches": searches,
-                  "students": students, "pooled_vs_zoo": pooled,
+                  "students": students, "pooled_vs_zoo": pooled, "curve": cur,
                   "recipe": {"augs": args.augs, "kp_threshold": args.kp_threshold, "balance": args.balance,
                              "schedule": args.schedule},
                   "teacher": {k: t[k] for k in FIGURES}, "distill_steps": args.distill_steps,
                   "search_steps": args.steps, "warps": args.warps}
         print_sweep(searches, students, pooled)
+        print_curve(cur)
         print("\nteacher: " + ", ".join(f"{k} {t[k]:.3f}" for k in FIGURES))
         print("bundled Gideon (reference): teacher agreement "
               f"{bundled['teacher_agreement']:.3f} {_ci(bundled['teacher_agreement_ci'])}, "
