@@ -36,8 +36,8 @@ against the zoo Gideon of the same seed (the same pairs resampled, bootstrap.py)
 per seed and over the seeds pooled. Then the curve (JSON `curve`): the found networks
 in the order of compiled latency, each figure's mean over the seeds and whether it is
 monotone, and each step to the next network as a pooled paired change with its
-interval (over the pairs) and the number of seeds whose own change is positive. --jobs N runs N searches or distillations
-at once (one torch thread each).
+interval (over the pairs) and the number of seeds whose own change is positive.
+--jobs N runs N searches or distillations at once (one torch thread each).
 Everything goes to --work (resumable: the searches and distillations checkpoint).
 
 figure: from a sweep's --json, the accuracy/latency curve (one chart per
@@ -283,12 +283,12 @@ def curve(rows: list[dict], runs: dict) -> dict:
     order = sorted(lat, key=lambda t: (lat[t], t))
     keys = FIGURES + ("teacher_agreement",)
     means = {k: [sum(r[k] for r in by[t]) / len(by[t]) for t in order] for k in keys}
-    steps = []
+    fig, steps = {(r["student"], r["seed"]): r for r in rows}, []
     for lo, hi in zip(order, order[1:]):
         seeds = sorted(s for (t, s) in runs if t == hi and (lo, s) in runs)
         if seeds:
-            fig = {(r["student"], r["seed"]): r for r in rows}
-            per_seed = {k: [100.0 * (fig[(hi, s)][k] / fig[(lo, s)][k] - 1.0) for s in seeds] for k in FIGURES}
+            per_seed = {k: [100.0 * (fig[(hi, s)][k] / fig[(lo, s)][k] - 1.0) if fig[(lo, s)][k] else float("nan")
+                            for s in seeds] for k in FIGURES}
             steps.append({"from": lo, "to": hi, "seeds": seeds, "per_seed": per_seed,
                           "seeds_up": {k: sum(x > 0 for x in v) for k, v in per_seed.items()},
                           **pooled_change([runs[(hi, s)] for s in seeds], [runs[(lo, s)] for s in seeds], 0)})
