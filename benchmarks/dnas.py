@@ -249,8 +249,9 @@ def reference_row(path: Path, dataset, teacher_run) -> dict:
     return {"onnx": str(path), **run_figures(float_run(path, dataset), teacher_run, 0)}
 
 
-def evaluate_students(rows: list[dict], dataset, teacher_run) -> dict:
-    """Float figures, teacher agreement and the paired changes against the zoo Gideon."""
+def evaluate_students(rows: list[dict], dataset, teacher_run) -> tuple[dict, dict]:
+    """Float figures and teacher agreement of every row (added to it); returns the pooled paired
+    changes against the zoo Gideon and the found networks' curve (both need the runs)."""
     runs = {}
     for r in rows:
         runs[(r["student"], r["seed"])] = run = float_run(r["onnx"], dataset)
@@ -268,6 +269,15 @@ def evaluate_students(rows: list[dict], dataset, teacher_run) -> dict:
     return pooled, curve(rows, runs)
 
 
+def seed_means(rows: list[dict], keys) -> dict[str, tuple[float, int, dict[str, float]]]:
+    """student -> (its compiled latency, its number of seeds, key -> mean over those seeds)."""
+    by: dict[str, list[dict]] = {}
+    for r in rows:
+        by.setdefault(r["student"], []).append(r)
+    return {t: (rs[0]["compile"]["latency_ms"], len(rs), {k: sum(r[k] for r in rs) / len(rs) for k in keys})
+            for t, rs in by.items()}
+
+
 def curve(rows: list[dict], runs: dict) -> dict:
     """The found networks' accuracy/latency curve: in the order of their compiled latency, the
     mean of each figure over the seeds, whether those means are monotone (non-decreasing), and
@@ -275,14 +285,11 @@ def curve(rows: list[dict], runs: dict) -> dict:
     pairs resampled together) as a change in % with its paired 95 % interval. That interval
     resamples the pairs, not the training seeds: beside it, each seed's own change (student
     against student of the same seed, from their figures) and how many of them are positive."""
-    lat, by = {}, {}
-    for r in rows:
-        if r["student"] != "zoo-gideon" and r["compile"].get("exit_code") == 0:
-            lat.setdefault(r["student"], r["compile"]["latency_ms"])
-            by.setdefault(r["student"], []).append(r)
-    order = sorted(lat, key=lambda t: (lat[t], t))
     keys = FIGURES + ("teacher_agreement",)
-    means = {k: [sum(r[k] for r in by[t]) / len(by[t]) for t in order] for k in keys}
+    by = seed_means([r for r in rows if r["student"] != "zoo-gideon" and r["compile"].get("exit_code") == 0], keys)
+    order = sorted(by, key=lambda t: (by[t][0], t))
+    lat = {t: by[t][0] for t in order}
+    means = {k: [by[t][2][k] for t in order] for k in keys}
     fig, steps = {(r["student"], r["seed"]): r for r in rows}, []
     for lo, hi in zip(order, order[1:]):
         seeds = sorted(s for (t, s) in runs if t == hi and (lo, s) in runs)
@@ -351,17 +358,14 @@ def curve_svg(result: dict) -> str:
     """The sweep's accuracy/latency charts stacked in one SVG (report/charts.py's step_chart)."""
     from gideon_deploy.report.charts import Point, step_chart
 
-    by = {}
-    for st in result["students"]:
-        by.setdefault(st["student"], []).append(st)
+    by = seed_means(result["students"], [key for key, _ in CURVE])
     charts, h = [], 260
     red = " (red: zoo Gideon)" if "zoo-gideon" in by else ""
     for key, label in CURVE:
         pts = []
-        for tag, rows in sorted(by.items()):
-            lat = rows[0]["compile"]["latency_ms"]
-            mean = sum(r[key] for r in rows) / len(rows)
-            pts.append(Point(lat, mean, f"{tag}: {lat:.3f} ms, {label} {mean:.3f} (mean of {len(rows)} seeds)",
+        for tag, (lat, n, means) in sorted(by.items()):
+            mean = means[key]
+            pts.append(Point(lat, mean, f"{tag}: {lat:.3f} ms, {label} {mean:.3f} (mean of {n} seeds)",
                              highlight=tag == "zoo-gideon"))
         chart = step_chart(pts, f"{label}, mean over seeds, against predicted latency{red}",
                            "predicted latency on the STM32N6 (ms)", label, height=h,
