@@ -361,13 +361,15 @@ def curve_svg(result: dict) -> str:
     by = seed_means(result["students"], [key for key, _ in CURVE])
     charts, h = [], 260
     red = " (red: zoo Gideon)" if "zoo-gideon" in by else ""
+    seeds = sorted({r["seed"] for r in result["students"]})
+    over = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over seeds {', '.join(map(str, seeds))}"
     for key, label in CURVE:
         pts = []
         for tag, (lat, n, means) in sorted(by.items()):
             mean = means[key]
             pts.append(Point(lat, mean, f"{tag}: {lat:.3f} ms, {label} {mean:.3f} (mean of {n} seeds)",
                              highlight=tag == "zoo-gideon"))
-        chart = step_chart(pts, f"{label}, mean over seeds, against predicted latency{red}",
+        chart = step_chart(pts, f"{label}, {over}, against predicted latency{red}",
                            "predicted latency on the STM32N6 (ms)", label, height=h,
                            markers=((9.0, "9.0 ms (paper)"),),
                            x_min=0.9 * min(p.x for p in pts))

@@ -71,7 +71,7 @@ def step_chart(points: list[Point], title: str, x_label: str, y_label: str, widt
     """Points joined in x order (a frontier), the highlighted ones larger and red, vertical marker lines.
 
     The x axis runs from ``x_min`` (default 0) to 5 % past the largest x."""
-    left, right, top, bottom = 80, 20, 30, 40
+    left, right, top, bottom = 80, 20, 44, 40       # title at y 15, the y-axis label below it
     xs = [p.x for p in points] + [m[0] for m in markers]
     x0, x1 = x_min, max(xs + [x_min + 1e-12]) * 1.05
     ys = [p.y for p in points]
@@ -91,7 +91,7 @@ def step_chart(points: list[Point], title: str, x_label: str, y_label: str, widt
            f'<line x1="{left}" y1="{height - bottom}" x2="{width - right}" y2="{height - bottom}" stroke="#999"/>',
            f'<line x1="{left}" y1="{top}" x2="{left}" y2="{height - bottom}" stroke="#999"/>',
            f'<text x="{(left + width - right) / 2:.0f}" y="{height - 8}" text-anchor="middle">{escape(x_label)}</text>',
-           f'<text x="{left - 6}" y="{top - 8}" text-anchor="middle">{escape(y_label)}</text>',
+           f'<text x="4" y="{top - 10}">{escape(y_label)}</text>',
            f'<text x="{left - 4}" y="{py(y0) + 4:.1f}" text-anchor="end">{y0:.3g}</text>',
            f'<text x="{left - 4}" y="{py(y1) + 4:.1f}" text-anchor="end">{y1:.3g}</text>',
            f'<text x="{px(x0):.1f}" y="{height - bottom + 14}">{x0:.4g}</text>',
