@@ -39,6 +39,8 @@ monotone, and each step to the next network as a pooled paired change with its
 interval (over the pairs) and the number of seeds whose own change is positive.
 --jobs N runs N searches or distillations at once (one torch thread each).
 Everything goes to --work (resumable: the searches and distillations checkpoint).
+--finished-only trains nothing: it evaluates the students of --seeds that finished
+(a network then has as many seeds as finished; each step pools the seeds both share).
 
 figure: from a sweep's --json, the accuracy/latency curve (one chart per
 figure of CURVE: the mean over the seeds of each student against its compiled
@@ -174,6 +176,16 @@ def distill_one(args, tag: str, arch_json: Path | None, seed: int) -> dict:
            "compile": compile_check(out, args.work / f"sbuild-{name}", None, budgets=False)}
     print(json.dumps(row, sort_keys=True), flush=True)
     return row
+
+
+def distilled(args, tag: str, seed: int) -> bool:
+    """Whether the student's distillation in --work has run all --distill-steps (its ONNX written)."""
+    import torch
+
+    ck = args.work / f"dck-{tag}-s{seed}" / "checkpoint.pt"
+    if not (args.work / f"student-{tag}-s{seed}.onnx").is_file() or not ck.is_file():
+        return False
+    return torch.load(ck, map_location="cpu", weights_only=False)["step"] >= args.distill_steps
 
 
 FIGURES = ("rep_i", "rep_v", "mma3_i", "mma3_v", "ms_i", "ms_v")
@@ -361,8 +373,13 @@ def curve_svg(result: dict) -> str:
     by = seed_means(result["students"], [key for key, _ in CURVE])
     charts, h = [], 260
     red = " (red: zoo Gideon)" if "zoo-gideon" in by else ""
-    seeds = sorted({r["seed"] for r in result["students"]})
-    over = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over seeds {', '.join(map(str, seeds))}"
+    sets = {tuple(sorted(r["seed"] for r in result["students"] if r["student"] == t)) for t in by}
+    counts = sorted({len(x) for x in sets})
+    if len(sets) == 1:
+        (seeds,) = sets
+        over = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over seeds {', '.join(map(str, seeds))}"
+    else:
+        over = f"mean over {'-'.join(map(str, (counts[0], counts[-1])))} seeds per network"
     for key, label in CURVE:
         pts = []
         for tag, (lat, n, means) in sorted(by.items()):
@@ -432,6 +449,9 @@ def main() -> None:
                     help="sweep: do not distil the zoo Gideon beside the found networks (no change against it)")
     ap.add_argument("--warps", type=int, default=3, help="sweep: changed images per held-out photo")
     ap.add_argument("--no-distill", action="store_true", help="sweep: the searches only")
+    ap.add_argument("--finished-only", action="store_true",
+                    help="sweep: train nothing more; evaluate the students of --seeds whose distillation "
+                         "finished in --work (a sweep stopped before its last students)")
     ap.add_argument("--work", type=Path, default=Path("/tmp/gideon-dnas"))
     ap.add_argument("--json", type=Path, help="also write the result as JSON")
     args = ap.parse_args()
@@ -469,6 +489,10 @@ def main() -> None:
         seeds = [int(x) for x in (args.seeds or str(args.seed)).split(",")]
         calls = [] if args.no_zoo else [(args, "zoo-gideon", None, sd) for sd in seeds]
         calls += [(args, f"{r['target_ms']:g}ms", Path(r["arch_json"]), sd) for r in searches for sd in seeds]
+        if args.finished_only:
+            calls = [c for c in calls if distilled(args, c[1], c[3])]
+            if not calls:
+                raise SystemExit(f"--finished-only: no finished student of seeds {seeds} in {args.work}")
         students = pool_map(args.jobs, distill_one, calls)
         dataset = load_dataset(synthetic=photo_sources(held_out=True), warps=args.warps)
         teacher_run = float_run(TEACHER, dataset)
