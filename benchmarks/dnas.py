@@ -378,8 +378,12 @@ def curve_svg(result: dict) -> str:
     if len(sets) == 1:
         (seeds,) = sets
         over = f"seed {seeds[0]}" if len(seeds) == 1 else f"mean over seeds {', '.join(map(str, seeds))}"
+    elif counts == [1]:
+        over = "one seed per network (not the same one)"
+    elif len(counts) == 1:
+        over = f"mean over {counts[0]} seeds per network (not the same seeds)"
     else:
-        over = f"mean over {'-'.join(map(str, (counts[0], counts[-1])))} seeds per network"
+        over = f"mean over {counts[0]}-{counts[-1]} seeds per network"
     for key, label in CURVE:
         pts = []
         for tag, (lat, n, means) in sorted(by.items()):
