@@ -164,11 +164,11 @@ def distill_one(args, tag: str, arch_json: Path | None, seed: int) -> dict:
 
     torch.set_num_threads(1)
     name = f"{tag}-s{seed}"
-    out = args.work / f"student-{name}.onnx"
+    out, ckdir = student_files(args, tag, seed)
     cfg = DistillConfig(steps=args.distill_steps, batch=8, crop=128, augs=args.augs, val_every=50, seed=seed,
                         threads=1, kp_threshold=args.kp_threshold, balance=args.balance, schedule=args.schedule)
     t0 = time.perf_counter()
-    s = distill(TEACHER, [PHOTOS], out, config=cfg, checkpoint=args.work / f"dck-{name}",
+    s = distill(TEACHER, [PHOTOS], out, config=cfg, checkpoint=ckdir,
                 cache=args.work / "targets", arch=None if arch_json is None else load_arch(arch_json))
     h = s["history"][-1]
     row = {"student": tag, "seed": seed, "onnx": str(out), "train_s": round(time.perf_counter() - t0, 1),
@@ -178,12 +178,18 @@ def distill_one(args, tag: str, arch_json: Path | None, seed: int) -> dict:
     return row
 
 
+def student_files(args, tag: str, seed: int) -> tuple[Path, Path]:
+    """The student's ONNX and its distillation checkpoint folder in --work."""
+    return args.work / f"student-{tag}-s{seed}.onnx", args.work / f"dck-{tag}-s{seed}"
+
+
 def distilled(args, tag: str, seed: int) -> bool:
     """Whether the student's distillation in --work has run all --distill-steps (its ONNX written)."""
     import torch
 
-    ck = args.work / f"dck-{tag}-s{seed}" / "checkpoint.pt"
-    if not (args.work / f"student-{tag}-s{seed}.onnx").is_file() or not ck.is_file():
+    out, ckdir = student_files(args, tag, seed)
+    ck = ckdir / "checkpoint.pt"
+    if not out.is_file() or not ck.is_file():
         return False
     return torch.load(ck, map_location="cpu", weights_only=False)["step"] >= args.distill_steps
 
