@@ -187,8 +187,10 @@ def distilled(args, tag: str, seed: int) -> bool:
     """Whether the student's distillation in --work has run all --distill-steps (its ONNX written)."""
     import torch
 
+    from gideon_deploy.zoo.distill.train import CHECKPOINT
+
     out, ckdir = student_files(args, tag, seed)
-    ck = ckdir / "checkpoint.pt"
+    ck = ckdir / CHECKPOINT
     if not out.is_file() or not ck.is_file():
         return False
     return torch.load(ck, map_location="cpu", weights_only=False)["step"] >= args.distill_steps
