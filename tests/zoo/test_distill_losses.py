@@ -9,7 +9,7 @@ import pytest
 import torch  # noqa: E402 - the zoo needs torch; the venv and CI have it
 
 from gideon_deploy.zoo.distill.losses import (  # noqa: E402
-    AdaptiveThreshold, UncertaintyWeights, focal_loss, gaussian_soft_labels, relational_kl)
+    AdaptiveThreshold, UncertaintyWeights, cross_relational_kl, focal_loss, gaussian_soft_labels, relational_kl)
 
 pytestmark = pytest.mark.torch
 
@@ -69,6 +69,34 @@ def test_relational_kl_known_value():
     p = math.exp(1 / tau) / (math.exp(1 / tau) + 1.0)
     expected = p * math.log(p / 0.5) + (1 - p) * math.log((1 - p) / 0.5)
     assert float(relational_kl(student, teacher, tau)) == pytest.approx(expected, rel=1e-5)
+
+
+def test_cross_view_kl_of_a_view_with_itself_is_the_relational_kl():
+    g = torch.Generator().manual_seed(1)
+    teacher, student = _unit(torch.randn(2, 8, 3, 4, generator=g)), _unit(torch.randn(2, 16, 3, 4, generator=g))
+    assert float(cross_relational_kl(student, student, teacher, teacher)) == \
+        pytest.approx(float(relational_kl(student, teacher)), rel=1e-5)
+
+
+def test_cross_view_kl_zero_when_the_student_relates_the_views_as_the_teacher():
+    g = torch.Generator().manual_seed(2)
+    ta, tb = _unit(torch.randn(3, 8, 2, 5, generator=g)), _unit(torch.randn(3, 8, 2, 5, generator=g))
+    q, _ = torch.linalg.qr(torch.randn(16, 16, generator=g))      # one rotation for both views
+    sa, sb = (torch.einsum("ed,bdhw->behw", q[:, :8], t) for t in (ta, tb))
+    assert float(cross_relational_kl(sa, sb, ta, tb)) == pytest.approx(0.0, abs=1e-5)
+    assert float(cross_relational_kl(sb, sa, ta, tb)) > 0.1       # the views swapped: wrong correspondences
+
+
+def test_cross_view_kl_known_value():
+    tau = 0.1
+    ta = torch.tensor([[[[1.0, 0.0]], [[0.0, 1.0]]]])             # view a: cells e1, e2
+    tb = torch.tensor([[[[0.0, 1.0]], [[1.0, 0.0]]]])             # view b: the same two cells, swapped
+    sa = sb = torch.tensor([[[[1.0, 1.0]], [[0.0, 0.0]]]])        # the student: one vector everywhere
+    p = math.exp(1 / tau) / (math.exp(1 / tau) + 1.0)             # teacher rows: (1-p, p) and (p, 1-p)
+    expected = p * math.log(p / 0.5) + (1 - p) * math.log((1 - p) / 0.5)
+    assert float(cross_relational_kl(sa, sb, ta, tb, tau)) == pytest.approx(expected, rel=1e-5)
+    with pytest.raises(ValueError, match="grids differ"):
+        cross_relational_kl(sa, sb[..., :1], ta, tb)
 
 
 def test_uncertainty_weights():

@@ -17,7 +17,7 @@ from tests.conftest import IMAGES, MODELS
 from gideon_deploy.zoo.distill import DistillConfig, distill, export_pretrained, pretrained_path  # noqa: E402
 from gideon_deploy.zoo.distill.augment import augmented_sample  # noqa: E402
 from gideon_deploy.zoo.distill.teacher import Teacher  # noqa: E402
-from gideon_deploy.zoo.distill.train import Trainer, make_pool, validate  # noqa: E402
+from gideon_deploy.zoo.distill.train import Trainer, config_key, draw_pair_batch, make_pool, validate  # noqa: E402
 
 pytestmark = pytest.mark.torch
 TEACHER = MODELS / "alike-t_192x256.onnx"
@@ -81,6 +81,39 @@ def test_plain_sum_balance_trains_and_leaves_the_uncertainty_weights(photos, tmp
     assert torch.equal(trainer.weights.log_vars.detach(), torch.zeros(2))
     with pytest.raises(BadInputError, match="--balance"):
         Trainer(DistillConfig(balance="max", student=dict(TINY)))
+
+def test_cross_view_pairs_two_views_of_one_photo_under_one_crop():
+    augs, (h, w) = 3, (48, 64)
+    pos = np.arange(h * w).reshape(h, w)            # each pixel names its sample and its position
+    pool = {"images": np.stack([k * 10_000 + pos for k in range(4 * augs)]),
+            "keypoints": np.zeros((4 * augs, h, w)), "descriptors": np.zeros((4 * augs, 2, h // 8, w // 8))}
+    x, kp, td = draw_pair_batch(pool, np.random.default_rng(5), 8, 32, augs)
+    assert x.shape == (8, 1, 32, 32) and kp.shape == (8, 32, 32) and td.shape == (8, 2, 4, 4)
+    v = np.rint(x[:, 0].numpy().astype(np.float64) * 255).astype(np.int64)
+    sample, where = v // 10_000, v % 10_000
+    for m in range(4):
+        a, b = sample[2 * m], sample[2 * m + 1]
+        assert len(set(a.ravel())) == len(set(b.ravel())) == 1 and a[0, 0] != b[0, 0]   # two samples ...
+        assert a[0, 0] // augs == b[0, 0] // augs                                       # ... of one photo
+        assert np.array_equal(where[2 * m], where[2 * m + 1])                          # one crop and symmetry
+    assert len({int(sample[2 * m, 0, 0]) for m in range(4)}) > 1
+
+
+def test_cross_view_adds_its_weighted_loss_and_keys_only_when_on(photos, tmp_path):
+    augs = 2
+    t = Teacher(TEACHER)
+    pool = make_pool(t, sorted(photos.iterdir()), [0, 1], augs, 0, tmp_path, "train")
+    cfg = DistillConfig(steps=1, batch=4, crop=64, augs=augs, balance="sum", cross_view=0.5, student=dict(TINY))
+    info = Trainer(cfg).train_step(pool, np.random.default_rng([0, 1, 0]))
+    assert info["cross"] > 0
+    assert info["loss"] == pytest.approx(info["det"] + info["desc"] + 0.5 * info["cross"], rel=1e-5)
+    plain = DistillConfig(steps=1, batch=4, crop=64, augs=augs, student=dict(TINY))
+    assert "cross_view" not in config_key(plain, TEACHER, [TEACHER])
+    assert '"cross_view": 0.5' in config_key(cfg, TEACHER, [TEACHER])
+    for bad, what in ((dict(batch=3), "--batch 3"), (dict(augs=1), "--augs 1"), (dict(cross_view=-1.0), "-1.0")):
+        with pytest.raises(BadInputError, match=what):
+            Trainer(DistillConfig(**{**dict(crop=64, augs=augs, cross_view=0.5, student=dict(TINY)), **bad}))
+
 
 @pytest.mark.slow
 def test_distill_writes_onnx_with_threshold_and_resumes(photos, tmp_path):

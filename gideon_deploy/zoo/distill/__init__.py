@@ -106,6 +106,8 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
         provenance["init"] = summary["init"]
     if cfg.schedule != "plateau":
         provenance["schedule"] = cfg.schedule
+    if cfg.cross_view:
+        provenance["cross_view"] = cfg.cross_view
     if cfg.qat is not None:
         provenance["qat"] = cfg.qat
         provenance["qat_grids"] = cfg.qat_grids

@@ -23,6 +23,18 @@ Descriptors (relational distillation)
     averaged over the batch; tau = 0.1. Zero when the similarity matrices are
     equal; the descriptor sizes of student and teacher may differ.
 
+Cross-view descriptors (an addition, not the paper's; train.py ``cross_view``)
+    Two views a, b of one photo (two augmented samples, the same crop window):
+    the cross-similarity ``S_ab = D_a D_b^T`` (N x N) of teacher and student,
+    row-wise softmax at tau as above, in both directions:
+
+        L_cross = 1/2N sum_i [ KL(P_ab,i || Q_ab,i) + KL(P_ba,i || Q_ba,i) ]
+
+    averaged over the pairs. The teacher's rows peak at the cell that shows the
+    same scene point in the other view, so the student learns to match across a
+    viewpoint change, which within-image relations never ask of it. With a = b
+    it equals L_desc of that image.
+
 Balance (Kendall et al., uncertainty weighting)
     ``L = exp(-s_det) L_det + s_det + exp(-s_desc) L_desc + s_desc`` with learned
     log-variances s (initialised at 0) during training; validation uses the plain
@@ -91,6 +103,22 @@ def relational_kl(student: torch.Tensor, teacher: torch.Tensor, tau: float = TAU
     log_p = relation_log_probs(teacher, tau)
     kl = (log_p.exp() * (log_p - log_q)).sum(-1)    # B x N
     return kl.mean()
+
+
+def cross_relational_kl(student_a: torch.Tensor, student_b: torch.Tensor, teacher_a: torch.Tensor,
+                        teacher_b: torch.Tensor, tau: float = TAU) -> torch.Tensor:
+    """Mean over rows, both directions and the pairs of KL(softmax(S_t,ab/tau) || softmax(S_s,ab/tau))."""
+    shapes = {tuple(t.shape[:1]) + tuple(t.shape[2:]) for t in (student_a, student_b, teacher_a, teacher_b)}
+    if len(shapes) != 1:
+        raise ValueError(f"descriptor grids differ: {sorted(shapes)}")
+    s_sim = torch.einsum("bdi,bdj->bij", student_a.flatten(2), student_b.flatten(2)) / tau
+    t_sim = torch.einsum("bdi,bdj->bij", teacher_a.flatten(2), teacher_b.flatten(2)) / tau
+    total = 0
+    for dim in (-1, -2):                            # rows of a over b, then rows of b over a
+        log_q = torch.log_softmax(s_sim, dim=dim)
+        log_p = torch.log_softmax(t_sim, dim=dim)
+        total = total + (log_p.exp() * (log_p - log_q)).sum(dim).mean()
+    return total / 2
 
 
 def cell_kl(student_logits: torch.Tensor, reference_logits: torch.Tensor) -> torch.Tensor:

@@ -28,6 +28,11 @@
   from ``lr`` at the first step down to ``f * lr``; validation is then only
   recorded. The decay depends on ``steps``, so with it ``steps`` is part of the
   checkpoint's key (a longer run starts afresh).
+- ``cross_view`` W > 0 (losses.cross_relational_kl): the batch is drawn as
+  batch/2 pairs, two different augmented samples of one photo under the same
+  crop window and symmetry (draw_pair_batch), and W times the cross-view
+  relational KL of each pair is added to the loss (outside the uncertainty
+  weights). Validation stays the within-image losses.
 - ``qat`` (qat.py): the student trains through the int8 rounding; "teacher"
   keeps these losses, "self" replaces them by the cell KL of the logits and the
   relational KL of the descriptors against a frozen float32 copy of the start
@@ -94,6 +99,7 @@ class DistillConfig:
     init: str | None = None
     qat: str | None = None                  # quantization-aware fine-tuning (qat.py): "teacher" or "self"
     qat_grids: str = "deployment"           # its activation grids: compile's on the start, or "running" extremes
+    cross_view: float = 0.0                 # weight of the cross-view descriptor loss (0: off; pairs of views)
     student: dict[str, Any] = field(default_factory=dict)
     arch: dict[str, Any] | None = None      # an architecture JSON (zoo search): the student instead of Gideon
 
@@ -128,18 +134,51 @@ def make_pool(teacher: Teacher, photos: list[Path], idx: list[int], augs: int, s
 
 
 def draw_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None):
-    import torch
-
     size = pool["images"].shape[1:]
-    imgs, kps, descs = [], [], []
+    drawn = []
     for _ in range(batch):
         k = int(rng.integers(0, len(pool["images"])))
+        drawn.append((k, random_transform(rng, size, crop)))
+    return batch_tensors(pool, drawn)
+
+
+def batch_tensors(pool: dict[str, np.ndarray], drawn: list) -> tuple:
+    """(images B x 1 x h x w in [0, 1], keypoints, teacher descriptors) of the (sample, Transform) list."""
+    import torch
+
+    def take(name: str, cell: int = 1) -> np.ndarray:
+        return np.stack([t.apply(pool[name][k], cell=cell) for k, t in drawn]).astype(np.float32)
+
+    x = torch.from_numpy(take("images")[:, None] / np.float32(255.0))
+    return x, torch.from_numpy(take("keypoints")), torch.from_numpy(take("descriptors", cell=8))
+
+
+def draw_pair_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None,
+                    augs: int):
+    """draw_batch as batch/2 pairs [a0, b0, a1, b1, ...]: two samples of one photo, one crop window and symmetry.
+
+    Sample k of the pool is augmentation k % augs of photo k // augs (make_pool's order); its partner is
+    another augmentation of the same photo, uniformly."""
+    size = pool["images"].shape[1:]
+    drawn = []
+    for _ in range(batch // 2):
+        k = int(rng.integers(0, len(pool["images"])))
+        j = (k % augs + 1 + int(rng.integers(0, augs - 1))) % augs
         t = random_transform(rng, size, crop)
-        imgs.append(t.apply(pool["images"][k]))
-        kps.append(t.apply(pool["keypoints"][k]))
-        descs.append(t.apply(pool["descriptors"][k], cell=8))
-    x = torch.from_numpy(np.stack(imgs)[:, None].astype(np.float32) / np.float32(255.0))
-    return x, torch.from_numpy(np.stack(kps).astype(np.float32)), torch.from_numpy(np.stack(descs).astype(np.float32))
+        drawn += [(k, t), (k - k % augs + j, t)]
+    return batch_tensors(pool, drawn)
+
+
+def cross_view_losses(model, x, kp, tdesc):
+    """(det, desc, heatmap, cross): batch_losses plus the cross-view KL of the pairs (2m, 2m + 1)."""
+    from ..gideon import heatmap_from_logits
+    from .losses import cross_relational_kl, focal_loss, relational_kl
+
+    out = model.forward_train(x)
+    heat = heatmap_from_logits(out.logits)
+    d = out.descriptors
+    cross = cross_relational_kl(d[0::2], d[1::2], tdesc[0::2], tdesc[1::2])
+    return focal_loss(heat, kp), relational_kl(d, tdesc), heat, cross
 
 
 def batch_losses(model, x, kp, tdesc):
@@ -200,6 +239,15 @@ class Trainer:
             raise BadInputError(f"--balance {cfg.balance}: choose one of {', '.join(BALANCES)}")
         if cfg.schedule not in SCHEDULES:
             raise BadInputError(f"--schedule {cfg.schedule}: choose one of {', '.join(SCHEDULES)}")
+        if cfg.cross_view < 0:
+            raise BadInputError(f"--cross-view {cfg.cross_view}: must be 0 (off) or positive")
+        if cfg.cross_view > 0:
+            if cfg.batch < 2 or cfg.batch % 2:
+                raise BadInputError(f"--cross-view pairs the batch: --batch {cfg.batch} must be even")
+            if cfg.augs < 2:
+                raise BadInputError(f"--cross-view pairs two samples of a photo: --augs {cfg.augs} must be at least 2")
+            if cfg.qat == "self":
+                raise BadInputError("--cross-view learns from the teacher's descriptors; --qat self has no teacher")
         if cfg.threshold_rule not in RULES:
             raise BadInputError(f"--threshold-rule {cfg.threshold_rule}: choose one of {', '.join(RULES)}")
         from .. import build
@@ -265,9 +313,16 @@ class Trainer:
     def train_step(self, pool, rng) -> dict:
         import torch
 
-        x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
-        ld, lr, heat = step_losses(self.model, self.reference, x, kp, td)
+        cross = None
+        if self.cfg.cross_view > 0:
+            x, kp, td = draw_pair_batch(pool, rng, self.cfg.batch, self.cfg.crop, self.cfg.augs)
+            ld, lr, heat, cross = cross_view_losses(self.model, x, kp, td)
+        else:
+            x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
+            ld, lr, heat = step_losses(self.model, self.reference, x, kp, td)
         loss = self.weights(ld, lr) if self.cfg.balance == "uncertainty" else ld + lr
+        if cross is not None:
+            loss = loss + self.cfg.cross_view * cross
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         params = list(self.model.parameters()) + list(self.weights.parameters())
@@ -275,7 +330,10 @@ class Trainer:
         self.opt.step()
         self.ema.update_batch(heat)
         self.step += 1
-        return {"loss": float(loss.detach()), "det": float(ld.detach()), "desc": float(lr.detach())}
+        info = {"loss": float(loss.detach()), "det": float(ld.detach()), "desc": float(lr.detach())}
+        if cross is not None:
+            info["cross"] = float(cross.detach())
+        return info
 
     def state(self, key: str) -> dict:
         state = {"key": key, "step": self.step, "model": self.model.state_dict(),
@@ -322,6 +380,8 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
     if d["qat"] is None:                                # keys of runs without QAT stay as they were
         d.pop("qat")
         d.pop("qat_grids")
+    if not d["cross_view"]:                             # keys of runs without it stay as they were
+        d.pop("cross_view")
     if d["init"] is None:
         d.pop("init")
     else:                                               # the starting weights by content, not by path
