@@ -88,11 +88,19 @@ def focal_loss(prob: torch.Tensor, keypoints: torch.Tensor, sigma: float = SIGMA
     return -total / pos.sum().clamp_min(1).to(p.dtype)
 
 
+def similarity(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """B x D x h x w descriptor maps a, b -> B x N x N dot products S_ij = a_i . b_j."""
+    return torch.einsum("bdi,bdj->bij", a.flatten(2), b.flatten(2))
+
+
+def kl_along(log_p: torch.Tensor, log_q: torch.Tensor, dim: int) -> torch.Tensor:
+    """KL(exp(log_p) || exp(log_q)) of the distributions along ``dim`` (that axis summed out)."""
+    return (log_p.exp() * (log_p - log_q)).sum(dim)
+
+
 def relation_log_probs(desc: torch.Tensor, tau: float = TAU) -> torch.Tensor:
     """B x D x h x w normalised descriptors -> B x N x N row-wise log softmax(S / tau)."""
-    flat = desc.flatten(2)                          # B x D x N
-    sim = torch.einsum("bdi,bdj->bij", flat, flat)
-    return torch.log_softmax(sim / tau, dim=-1)
+    return torch.log_softmax(similarity(desc, desc) / tau, dim=-1)
 
 
 def relational_kl(student: torch.Tensor, teacher: torch.Tensor, tau: float = TAU) -> torch.Tensor:
@@ -101,8 +109,7 @@ def relational_kl(student: torch.Tensor, teacher: torch.Tensor, tau: float = TAU
         raise ValueError(f"descriptor grids differ: student {tuple(student.shape)}, teacher {tuple(teacher.shape)}")
     log_q = relation_log_probs(student, tau)
     log_p = relation_log_probs(teacher, tau)
-    kl = (log_p.exp() * (log_p - log_q)).sum(-1)    # B x N
-    return kl.mean()
+    return kl_along(log_p, log_q, -1).mean()        # over B x N rows
 
 
 def cross_relational_kl(student_a: torch.Tensor, student_b: torch.Tensor, teacher_a: torch.Tensor,
@@ -111,21 +118,16 @@ def cross_relational_kl(student_a: torch.Tensor, student_b: torch.Tensor, teache
     shapes = {tuple(t.shape[:1]) + tuple(t.shape[2:]) for t in (student_a, student_b, teacher_a, teacher_b)}
     if len(shapes) != 1:
         raise ValueError(f"descriptor grids differ: {sorted(shapes)}")
-    s_sim = torch.einsum("bdi,bdj->bij", student_a.flatten(2), student_b.flatten(2)) / tau
-    t_sim = torch.einsum("bdi,bdj->bij", teacher_a.flatten(2), teacher_b.flatten(2)) / tau
-    total = 0
-    for dim in (-1, -2):                            # rows of a over b, then rows of b over a
-        log_q = torch.log_softmax(s_sim, dim=dim)
-        log_p = torch.log_softmax(t_sim, dim=dim)
-        total = total + (log_p.exp() * (log_p - log_q)).sum(dim).mean()
-    return total / 2
+    s_sim, t_sim = similarity(student_a, student_b) / tau, similarity(teacher_a, teacher_b) / tau
+    return sum(kl_along(torch.log_softmax(t_sim, dim), torch.log_softmax(s_sim, dim), dim).mean()
+               for dim in (-1, -2)) / 2             # rows of a over b, then rows of b over a
 
 
 def cell_kl(student_logits: torch.Tensor, reference_logits: torch.Tensor) -> torch.Tensor:
     """Mean over cells and batch of KL(softmax(reference) || softmax(student)) along the 65 cell channels."""
     log_q = torch.log_softmax(student_logits, dim=1)
     log_p = torch.log_softmax(reference_logits, dim=1)
-    return (log_p.exp() * (log_p - log_q)).sum(1).mean()
+    return kl_along(log_p, log_q, 1).mean()
 
 
 class UncertaintyWeights(nn.Module):

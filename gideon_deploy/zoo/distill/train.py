@@ -169,25 +169,28 @@ def draw_pair_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch
     return batch_tensors(pool, drawn)
 
 
-def cross_view_losses(model, x, kp, tdesc):
-    """(det, desc, heatmap, cross): batch_losses plus the cross-view KL of the pairs (2m, 2m + 1)."""
-    from ..gideon import heatmap_from_logits
-    from .losses import cross_relational_kl, focal_loss, relational_kl
-
-    out = model.forward_train(x)
-    heat = heatmap_from_logits(out.logits)
-    d = out.descriptors
-    cross = cross_relational_kl(d[0::2], d[1::2], tdesc[0::2], tdesc[1::2])
-    return focal_loss(heat, kp), relational_kl(d, tdesc), heat, cross
-
-
-def batch_losses(model, x, kp, tdesc):
+def teacher_losses(out, kp, tdesc):
+    """(det, desc, heatmap) of the student's outputs ``out`` against the teacher's targets."""
     from ..gideon import heatmap_from_logits
     from .losses import focal_loss, relational_kl
 
-    out = model.forward_train(x)
     heat = heatmap_from_logits(out.logits)
     return focal_loss(heat, kp), relational_kl(out.descriptors, tdesc), heat
+
+
+def batch_losses(model, x, kp, tdesc):
+    return teacher_losses(model.forward_train(x), kp, tdesc)
+
+
+def cross_view_losses(model, x, kp, tdesc):
+    """(det, desc, heatmap, cross): batch_losses plus the cross-view KL of the pairs (2m, 2m + 1)."""
+    from .losses import cross_relational_kl
+
+    out = model.forward_train(x)
+    d = out.descriptors
+    # before the teacher losses, as when the bundled model was trained: the graph's order fixes the last bits
+    cross = cross_relational_kl(d[0::2], d[1::2], tdesc[0::2], tdesc[1::2])
+    return (*teacher_losses(out, kp, tdesc), cross)
 
 
 def self_losses(model, reference, x):
