@@ -81,6 +81,9 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--cross-view", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="Weight of the cross-view descriptor loss: the batch as pairs of two augmented views of a photo, "
                    "the student's cross-similarities trained to the teacher's (0: off).")
+@click.option("--consensus", type=click.FloatRange(min=0, max=1), default=0.0, show_default=True,
+              help="Train only on the teacher keypoints found again (3 px) in at least this share of the other "
+                   "augmented views of their photo that see them (homographic consensus; 0: off).")
 @click.option("--seed", type=NON_NEGATIVE, default=0, show_default=True, help="Seed of the student and the data.")
 @click.option("--threads", type=COUNT, default=2, show_default=True, help="torch threads.")
 @click.option("--checkpoint", type=click.Path(file_okay=False),
@@ -90,7 +93,7 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
               help="Architecture JSON from `zoo search`: the student (instead of the student options).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, lr, schedule, init, qat, qat_grids, cross_view, seed, threads, checkpoint, heatmap_output,
+                threshold_rule, lr, schedule, init, qat, qat_grids, cross_view, consensus, seed, threads, checkpoint, heatmap_output,
                 desc_output, arch_path,
                 **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
@@ -100,7 +103,7 @@ def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp
                         val_every=val_every, threads=threads, kp_threshold=kp_threshold,
                         balance=balance, warp_border=warp_border, threshold_rule=threshold_rule,
                         init=init, lr=lr, schedule=schedule, qat=qat, qat_grids=qat_grids,
-                        cross_view=cross_view)
+                        cross_view=cross_view, consensus=consensus)
     options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
     as_usage_error(parse_options, "gideon", **options)
     arch = None

@@ -6,7 +6,8 @@ import pytest
 
 from gideon_deploy.errors import BadInputError
 from gideon_deploy.eval.datasets import read_image
-from gideon_deploy.zoo.distill.augment import Transform, augmented_sample, random_transform, square_base
+from gideon_deploy.zoo.distill.augment import (Transform, augmented_sample, augmented_view, random_transform,
+                                               rotation_map, square_base)
 from gideon_deploy.zoo.distill.teacher import pool_descriptors
 
 from gideon_deploy.paths import calibration_dir
@@ -80,3 +81,42 @@ def test_constant_border_leaves_black_fill_and_reflect_does_not():
     assert all(s.min() > 20 for s in reflect)
     with pytest.raises(BadInputError, match="--warp-border"):
         augmented_sample(bright, np.random.default_rng(0), (192, 256), "wrap")
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 3])
+def test_rotation_map_follows_np_rot90(k):
+    img = np.arange(7 * 7).reshape(7, 7)
+    rot = np.rot90(img, k)
+    m = rotation_map(k, 7)
+    for y in range(7):
+        for x in range(7):
+            u, v, one = m @ [x, y, 1.0]
+            assert one == 1.0 and rot[int(v), int(u)] == img[y, x]
+
+
+@pytest.mark.parametrize("border", ["constant", "reflect"])
+def test_augmented_view_maps_base_points_to_where_the_sample_shows_them(border):
+    """Gaussian dots on a 256 x 256 base: each visible dot's centroid in the sample sits at M applied to it."""
+    yy, xx = np.mgrid[0:256, 0:256]
+    dots = [(x, y) for x in range(24, 240, 36) for y in range(24, 240, 36)]
+    base = sum(np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * 2.0 ** 2)) for x, y in dots)
+    base = np.clip(255 * base, 0, 255).astype(np.uint8)
+    checked = 0
+    for j in range(16):
+        img, m = augmented_view(base, np.random.default_rng([0, 4, j]), (192, 256), border)
+        assert np.array_equal(img, augmented_sample(base, np.random.default_rng([0, 4, j]), (192, 256), border))
+        for x, y in dots:
+            u, v, w = m @ [x, y, 1.0]
+            u, v = u / w, v / w
+            if not (8 <= u < 248 and 8 <= v < 184):
+                continue
+            iu, iv = int(round(u)), int(round(v))
+            win = img[iv - 5:iv + 6, iu - 5:iu + 6].astype(np.float64)
+            win = np.maximum(win - np.median(win), 0)
+            if win.sum() < 200:             # a dot shrunk or dimmed below the noise
+                continue
+            wy, wx = np.mgrid[-5:6, -5:6]
+            assert abs((win * wx).sum() / win.sum() + iu - u) < 0.75
+            assert abs((win * wy).sum() / win.sum() + iv - v) < 0.75
+            checked += 1
+    assert checked > 100

@@ -115,6 +115,41 @@ def test_cross_view_adds_its_weighted_loss_and_keys_only_when_on(photos, tmp_pat
             Trainer(DistillConfig(**{**dict(crop=64, augs=augs, cross_view=0.5, student=dict(TINY)), **bad}))
 
 
+def test_consensus_trains_on_the_repeated_teacher_keypoints_and_keys_only_when_on(photos, tmp_path):
+    """Real teacher, real photos: the replayed maps put the teacher's keypoints where other views find them."""
+    from gideon_deploy.zoo.distill.consensus import consensus_scores
+    from gideon_deploy.zoo.distill.train import sample_maps, split_photos
+
+    augs = 4
+    t = Teacher(TEACHER, threshold=0.2)
+    names, train_idx, _ = split_photos([photos])
+    pool = make_pool(t, names, train_idx, augs, 0, tmp_path, "train")
+    maps = sample_maps(names, train_idx, augs, 0, t.size)
+    for s in range(0, len(maps), augs):
+        kp = pool["keypoints"][s:s + augs]
+        rows = np.concatenate(consensus_scores(kp, maps[s:s + augs]))
+        wrong = np.concatenate(consensus_scores(kp, maps[s:s + augs][[1, 2, 3, 0]]))
+        seen, seen_wrong = rows[:, 3] > 0, wrong[:, 3] > 0
+        rate = rows[seen, 2].sum() / rows[seen, 3].sum()
+        # measured: 0.20 and 0.31 against 0.09 and 0.12 with the views' maps swapped round
+        assert rate > 0.15 and rate > 1.5 * wrong[seen_wrong, 2].sum() / wrong[seen_wrong, 3].sum()
+    out = tmp_path / "c.onnx"
+    cfg = DistillConfig(steps=1, batch=2, crop=64, augs=augs, kp_threshold=0.2, consensus=0.3)
+    summary = distill(TEACHER, [photos], out, student=TINY, config=cfg, cache=tmp_path)
+    assert 0 < summary["training_keypoints_per_sample"] < summary["teacher_keypoints_per_sample"]
+    meta = {p.key: p.value for p in onnx.load(out).metadata_props}
+    d = json.loads(meta["distill"])
+    assert d["consensus"] == 0.3 and d["training_keypoints_per_sample"] == round(
+        summary["training_keypoints_per_sample"], 2)
+    plain = DistillConfig(augs=augs, student=dict(TINY))
+    assert "consensus" not in config_key(plain, TEACHER, [TEACHER])
+    assert '"consensus": 0.3' in config_key(cfg, TEACHER, [TEACHER])
+    for bad, what in ((dict(augs=1), "--augs 1"), (dict(consensus=1.5), "--consensus 1.5"),
+                      (dict(qat="self", init=str(TEACHER)), "--qat self")):
+        with pytest.raises(BadInputError, match=what):
+            Trainer(DistillConfig(**{**dict(crop=64, augs=augs, consensus=0.3, student=dict(TINY)), **bad}))
+
+
 @pytest.mark.slow
 def test_distill_writes_onnx_with_threshold_and_resumes(photos, tmp_path):
     out, ck = tmp_path / "s.onnx", tmp_path / "ck"

@@ -108,6 +108,9 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
         provenance["schedule"] = cfg.schedule
     if cfg.cross_view:
         provenance["cross_view"] = cfg.cross_view
+    if cfg.consensus:
+        provenance["consensus"] = cfg.consensus
+        provenance["training_keypoints_per_sample"] = round(summary["training_keypoints_per_sample"], 2)
     if cfg.qat is not None:
         provenance["qat"] = cfg.qat
         provenance["qat_grids"] = cfg.qat_grids

@@ -59,15 +59,16 @@ def centre_crop(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.ascontiguousarray(img[y0:y0 + th, x0:x0 + tw])
 
 
-def _warp(g: np.ndarray, rng: np.random.Generator, border: str) -> np.ndarray:
+def _warp(g: np.ndarray, rng: np.random.Generator, border: str) -> tuple[np.ndarray, np.ndarray]:
+    """(image, H): with probability 1/2 warped by a random homography H (pixel coordinates), else H = I."""
     cv2 = optional_import("cv2", "eval", "the distillation augmentation")
 
     if rng.random() >= 0.5:
-        return g
+        return g, np.eye(3)
     H = random_homography(rng, g.shape)
     mode = cv2.BORDER_CONSTANT if border == "constant" else cv2.BORDER_REFLECT_101
     return cv2.warpPerspective(g, H, (g.shape[1], g.shape[0]), flags=cv2.INTER_LINEAR, borderMode=mode,
-                               borderValue=0)
+                               borderValue=0), H
 
 
 def _photometric(g: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -77,15 +78,37 @@ def _photometric(g: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def augmented_sample(img: np.ndarray, rng: np.random.Generator, size: tuple[int, int],
                      border: str = "constant") -> np.ndarray:
     """One augmented grey uint8 image of shape ``size`` (see module docstring)."""
+    return augmented_view(img, rng, size, border)[0]
+
+
+def rotation_map(k: int, side: int) -> np.ndarray:
+    """3 x 3 map of pixel coordinates (x, y, 1) under np.rot90(., k) of a side x side image.
+
+    np.rot90 once gives out[r, c] = in[c, side - 1 - r]: the source pixel (x, y) lands at (y, side - 1 - x)."""
+    once = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, side - 1.0], [0.0, 0.0, 1.0]])
+    return np.linalg.matrix_power(once, k % 4)
+
+
+def augmented_view(img: np.ndarray, rng: np.random.Generator, size: tuple[int, int],
+                   border: str = "constant") -> tuple[np.ndarray, np.ndarray]:
+    """(augmented_sample, M): M maps pixel coordinates (x, y, 1) of square_base(img) to the sample's.
+
+    The same draws from ``rng`` as augmented_sample. With ``border="constant"`` a sample pixel p shows
+    the photo where M^-1 p falls inside the square; elsewhere it is the black fill."""
     if border not in BORDERS:
         raise BadInputError(f"--warp-border {border}: choose one of {', '.join(BORDERS)}")
     g = square_base(img)
-    g = np.ascontiguousarray(np.rot90(g, int(rng.integers(0, 4))))
+    k = int(rng.integers(0, 4))
+    g = np.ascontiguousarray(np.rot90(g, k))
     if border == "constant":
-        g = _warp(_photometric(g, rng), rng, border)
+        g, H = _warp(_photometric(g, rng), rng, border)
     else:
-        g = _photometric(_warp(g, rng, border), rng)
-    return centre_crop(g, size)
+        g, H = _warp(g, rng, border)
+        g = _photometric(g, rng)
+    th, tw = size
+    shift = np.array([[1.0, 0.0, -((g.shape[1] - tw) // 2)], [0.0, 1.0, -((g.shape[0] - th) // 2)],
+                      [0.0, 0.0, 1.0]])
+    return centre_crop(g, size), shift @ H @ rotation_map(k, BASE)
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,11 @@
   crop window and symmetry (draw_pair_batch), and W times the cross-view
   relational KL of each pair is added to the loss (outside the uncertainty
   weights). Validation stays the within-image losses.
+- ``consensus`` tau > 0 (consensus.py): the training pool's teacher keypoints are
+  filtered to those found again in at least tau of the photo's other views that
+  see them; the views' maps are replayed from the samples' generators
+  (sample_maps). Validation, the threshold calibration and the descriptors keep
+  the teacher's own targets.
 - ``qat`` (qat.py): the student trains through the int8 rounding; "teacher"
   keeps these losses, "self" replaces them by the cell KL of the logits and the
   relational KL of the descriptors against a frozen float32 copy of the start
@@ -56,7 +61,7 @@ import numpy as np
 
 from ...errors import BadInputError
 from ...eval.datasets import list_images, read_image
-from .augment import augmented_sample, random_transform
+from .augment import augmented_sample, augmented_view, random_transform
 from .teacher import DETECTION_THRESHOLD, Teacher, build_targets, cache_key
 from .threshold import RULES, calibrated_threshold
 from .warmstart import file_digest, load_student_onnx
@@ -100,6 +105,7 @@ class DistillConfig:
     qat: str | None = None                  # quantization-aware fine-tuning (qat.py): "teacher" or "self"
     qat_grids: str = "deployment"           # its activation grids: compile's on the start, or "running" extremes
     cross_view: float = 0.0                 # weight of the cross-view descriptor loss (0: off; pairs of views)
+    consensus: float = 0.0                  # keep teacher keypoints repeated in this share of views (0: off)
     student: dict[str, Any] = field(default_factory=dict)
     arch: dict[str, Any] | None = None      # an architecture JSON (zoo search): the student instead of Gideon
 
@@ -131,6 +137,18 @@ def make_pool(teacher: Teacher, photos: list[Path], idx: list[int], augs: int, s
     key = cache_key(teacher.path, [photos[i] for i in idx], settings)
     cache = None if cache_dir is None else cache_dir / f"targets-{tag}-{key}.npz"
     return build_targets(teacher, sample, len(pairs), cache, progress)
+
+
+def sample_maps(photos: list[Path], idx: list[int], augs: int, seed: int, size: tuple[int, int],
+                border: str = "constant") -> np.ndarray:
+    """(len(idx) * augs) x 3 x 3: make_pool's samples' maps from the base square (augment.augmented_view).
+
+    Replays each sample's generator, so the maps belong to the cached images without storing them."""
+    maps = []
+    for i in idx:
+        img = read_image(photos[i])
+        maps += [augmented_view(img, np.random.default_rng([seed, i, j]), size, border)[1] for j in range(augs)]
+    return np.stack(maps)
 
 
 def draw_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None):
@@ -251,6 +269,14 @@ class Trainer:
                 raise BadInputError(f"--cross-view pairs two samples of a photo: --augs {cfg.augs} must be at least 2")
             if cfg.qat == "self":
                 raise BadInputError("--cross-view learns from the teacher's descriptors; --qat self has no teacher")
+        if not 0.0 <= cfg.consensus <= 1.0:
+            raise BadInputError(f"--consensus {cfg.consensus}: a share of views, in [0, 1] (0: off)")
+        if cfg.consensus > 0:
+            if cfg.augs < 2:
+                raise BadInputError(f"--consensus compares augmented views of a photo: --augs {cfg.augs} must be "
+                                    "at least 2")
+            if cfg.qat == "self":
+                raise BadInputError("--consensus filters the teacher's keypoints; --qat self has no teacher")
         if cfg.threshold_rule not in RULES:
             raise BadInputError(f"--threshold-rule {cfg.threshold_rule}: choose one of {', '.join(RULES)}")
         from .. import build
@@ -385,6 +411,8 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
         d.pop("qat_grids")
     if not d["cross_view"]:                             # keys of runs without it stay as they were
         d.pop("cross_view")
+    if not d["consensus"]:
+        d.pop("consensus")
     if d["init"] is None:
         d.pop("init")
     else:                                               # the starting weights by content, not by path
@@ -439,6 +467,12 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
                      cfg.warp_border)
     val = make_pool(teacher, photos, val_idx, VAL_AUGS, cfg.seed, cache, "val", cb("teacher targets (val)"),
                     cfg.warp_border)
+    teacher_per_sample = float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean())
+    if cfg.consensus > 0:            # training targets only: validation and the threshold keep the teacher's
+        from .consensus import filter_pool
+
+        maps = sample_maps(photos, train_idx, cfg.augs, cfg.seed, teacher.size, cfg.warp_border)
+        pool = {**pool, "keypoints": filter_pool(pool["keypoints"], maps, cfg.augs, cfg.consensus)}
     key = config_key(cfg, teacher.path, photos)
     state = load_checkpoint(checkpoint, key)
     if state is not None:
@@ -467,7 +501,8 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
                "train_samples": int(len(pool["images"])), "val_samples": int(len(val["images"])),
                "steps": trainer.step, "steps_this_run": trainer.step - start,
                "seconds_this_run": round(time.perf_counter() - t0, 1),
-               "teacher_keypoints_per_sample": float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean()),
+               "teacher_keypoints_per_sample": teacher_per_sample,
+               "training_keypoints_per_sample": float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean()),
                "history": trainer.history, "init": trainer.init, "ema_threshold": ema, "threshold_calibration": calibration,
                "adaptive_threshold": calibration["threshold"] if cfg.threshold_rule == "density" else ema}
     return trainer, summary
