@@ -121,7 +121,8 @@ def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp
                f"({s['teacher_family']} family)")
     click.echo(f"  photos {s['train_photos']} train + {s['val_photos']} validation; samples "
                f"{s['train_samples']} + {s['val_samples']}; teacher keypoints/sample "
-               f"{s['teacher_keypoints_per_sample']:.1f}")
+               f"{s['teacher_keypoints_per_sample']:.1f}"
+               + (f", {s['training_keypoints_per_sample']:.1f} after --consensus {consensus}" if consensus else ""))
     click.echo(f"  steps {s['steps']} ({s['steps_this_run']} this run, {s['seconds_this_run']:.0f} s)")
     if s["history"]:
         h = s["history"][-1]

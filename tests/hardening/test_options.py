@@ -66,6 +66,8 @@ USAGE_CASES = [
      ["--width", "multiple of 8"]),
     ("zoo", ["distill", "--teacher", "{model}", "--images", "{tmp}", "-o", "{tmp}/s.onnx", "--lr", "0"],
      ["--lr"]),
+    ("zoo", ["distill", "--teacher", "{model}", "--images", "{tmp}", "-o", "{tmp}/s.onnx", "--consensus", "1.5"],
+     ["--consensus"]),
 ]
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import onnx
@@ -176,6 +177,17 @@ def test_cli_distill_bad_init_is_bad_input_before_the_teacher_runs(photos, tmp_p
                                   "-o", str(tmp_path / "o.onnx")])
     assert r.exit_code == EXIT_BAD_INPUT and "--init" in r.output and "junk.onnx" in r.output
     assert not (tmp_path / "o.onnx").exists() and not list((tmp_path / "ck").glob("targets-*"))
+
+
+def test_cli_distill_consensus_reports_the_kept_keypoints(photos, tmp_path):
+    r = CliRunner().invoke(main, ["zoo", "distill", "--teacher", str(TEACHER), "--images", str(photos),
+                                  "--blocks", "conv", "--channels", "16", "--steps", "1", "--batch", "2",
+                                  "--crop", "64", "--augs", "2", "--kp-threshold", "0.2", "--consensus", "0.3",
+                                  "--checkpoint", str(tmp_path / "ck"), "-o", str(tmp_path / "o.onnx")])
+    assert r.exit_code == EXIT_OK, r.output
+    line = next(x for x in r.output.splitlines() if "teacher keypoints/sample" in x)
+    teacher, kept = (float(v) for v in re.findall(r"([0-9.]+)(?:,| after)", line))
+    assert 0 < kept < teacher and line.endswith("after --consensus 0.3")
 
 
 def test_cli_distill_bad_inputs(tmp_path):
