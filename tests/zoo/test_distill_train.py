@@ -219,15 +219,16 @@ def test_cli_export_pretrained(tmp_path):
 
 
 def test_bundled_model_provenance_names_its_recipe_and_its_start():
-    """The bundled model: the cross-view fine-tune of the black-border fine-tune of the 16,000-step one."""
+    """The bundled model: the cross-view consensus fine-tune of the black-border fine-tune of the 16,000-step one."""
     meta = {p.key: p.value for p in onnx.load(pretrained_path()).metadata_props}
     d = json.loads(meta["distill"])
     assert d["warp_border"] == "constant" and d["threshold_rule"] == "density"
     assert d["cross_view"] == 16.0 and d["schedule"] == "cosine" and d["augs"] == 64 and d["steps"] == 16000
+    assert d["consensus"] == 0.7 and 0 < d["training_keypoints_per_sample"] < 188.7 / 4
     assert d["kp_threshold"] == 0.2 and d["balance"] == "sum" and d["teacher"] == "alike-t_192x256.onnx"
     assert float(meta["adaptive_threshold"]) == d["threshold_calibration"]["threshold"]
     start = d["init"]["distill"]                                            # bundled 2026-12-21 to 12-25
-    assert d["init"]["file"] == "gideon_default.onnx" and d["init"]["sha256"] == "2e48bd515c624df9"
+    assert d["init"]["sha256"] == "2e48bd515c624df9"                       # docs/distill.md: the run called it base.onnx
     assert start["steps"] == 16000 and start["warp_border"] == "constant" and "cross_view" not in start
     first = start["init"]["distill"]                                        # the 16,000-step one (reflected)
     assert first["steps"] == 16000 and first["balance"] == "sum" and "warp_border" not in first
