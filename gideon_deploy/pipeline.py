@@ -160,7 +160,7 @@ class Build:
     input_shapes: Mapping[str, tuple[int, ...]] | None = None
     calibration: Path | None = None
     samples: int | None = None
-    observer: str = "minmax"
+    observer: str = "model"        # quant.observers.resolve_observer: stage_quantize resolves it
     tile: str = "auto"
     profile: str | None = None
     budgets: Mapping[str, float] = field(default_factory=dict)
@@ -230,6 +230,12 @@ def stage_quantize(b: Build) -> None:
     if source is None:
         source = default_calibration_source()
         b.log(f"calibrating on the built-in real photos in {source} (pass --calib DIR for your own data)")
+    from .quant.observers import MODEL_OBSERVER, OBSERVER_METADATA, resolve_observer
+
+    asked = b.observer
+    b.observer = resolve_observer(asked, b.folded.metadata)       # "model": the model's metadata, else minmax
+    if asked == MODEL_OBSERVER and OBSERVER_METADATA in b.folded.metadata:
+        b.log(f"observer {b.observer} (the model's metadata {OBSERVER_METADATA}; --observer minmax for min-max)")
     b.qgraph, b.params, report = quantize_model(b.folded, source, observer=b.observer, samples=b.samples,
                                                 quiet=True)
     if report.get("preprocess"):
@@ -507,7 +513,7 @@ def format_summary(s: Mapping[str, Any]) -> str:
 def compile_model(model: str | Path, out_dir: str | Path, target: str | Path = "stm32n6", *,
                   input_shapes: Mapping[str, tuple[int, ...]] | None = None,
                   calibration: str | Path | None = None, samples: int | None = None,
-                  observer: str = "minmax", tile: str = "auto", profile: str | None = None,
+                  observer: str = "model", tile: str = "auto", profile: str | None = None,
                   budgets: Mapping[str, float] | None = None, verify_on: str | None = None,
                   stop_after: str | None = None, dump_ir: str | Path | None = None, force: bool = False,
                   kernels: str | None = None, cmsis_nn: str | Path | None = None,

@@ -141,3 +141,22 @@ def test_an_early_error_leaves_no_temporary_folder(small_gideon, tmp_path):
     with pytest.raises(BadInputError, match="unknown target"):
         pipeline.compile_model(small_gideon, out, target="stm32h7", log=lambda s: None)
     assert not list(Path(tempfile.gettempdir()).glob(f"gideon-build-{out.name}-*"))
+
+
+def test_compile_calibrates_with_the_observer_the_model_names(small_gideon, tmp_path):
+    """--observer model (the default): the metadata quant_observer (the bundled Gideon: percentile)."""
+    import onnx
+
+    m = onnx.load(small_gideon)
+    p = m.metadata_props.add()
+    p.key, p.value = "quant_observer", "percentile"
+    tagged = tmp_path / "tagged.onnx"
+    onnx.save(m, tagged)
+    said: list[str] = []
+    s = pipeline.compile_model(tagged, tmp_path / "a", samples=2, stop_after="quantize", log=said.append)
+    assert s["observer"] == "percentile" and any("observer percentile (the model's metadata" in x for x in said)
+    s = pipeline.compile_model(tagged, tmp_path / "b", samples=2, stop_after="quantize", observer="minmax",
+                               log=said.append)
+    assert s["observer"] == "minmax"
+    s = pipeline.compile_model(small_gideon, tmp_path / "c", samples=2, stop_after="quantize", log=lambda x: None)
+    assert s["observer"] == "minmax"

@@ -5,6 +5,7 @@ import click
 
 from .. import pipeline
 from ..plan.planner import TILE_MODES
+from ..quant.observers import MODEL_OBSERVER, OBSERVERS
 from ..codegen.dropin import check_name
 from .options import (COUNT, KP_THRESHOLD, LIMIT_MS, SIZE, as_usage_error, input_shape_option, kernel_options,
                       parse_input_shapes)
@@ -19,8 +20,10 @@ from .options import (COUNT, KP_THRESHOLD, LIMIT_MS, SIZE, as_usage_error, input
 @click.option("--calib", "calibration", type=click.Path(exists=True), default=None,
               help="Calibration images or .npy/.npz (default: the 34 real photos bundled with gideon-deploy).")
 @click.option("--samples", type=COUNT, default=None, help="Use at most N calibration samples.")
-@click.option("--observer", type=click.Choice(["minmax", "percentile", "entropy", "mse"]), default="minmax",
-              show_default=True)
+@click.option("--observer", type=click.Choice((MODEL_OBSERVER,) + OBSERVERS), default=MODEL_OBSERVER,
+              show_default=True,
+              help="How activation ranges are chosen; model (default): the ONNX metadata quant_observer if the model "
+                   "names one (the bundled Gideon: percentile), else minmax.")
 @click.option("--tile", type=click.Choice(TILE_MODES), default="auto", show_default=True,
               help="Row-band tiling: auto (only where the untiled plan does not fit), on, off.")
 @click.option("--profile", default=None, help="Clock profile for the estimate (default: the target's).")

@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from ..quant.api import quantize_file
-from ..quant.observers import OBSERVERS
+from ..quant.observers import MODEL_OBSERVER, OBSERVERS
 from ..quant.report import format_report
 from .options import COUNT, FINITE, NON_NEGATIVE, input_shape_option, parse_input_shapes
 
@@ -15,8 +15,10 @@ from .options import COUNT, FINITE, NON_NEGATIVE, input_shape_option, parse_inpu
               help="Calibration data: a folder of images (png/ppm/pgm/bmp; jpg with the eval extra) or "
                    ".npy/.npz arrays (default: the 34 real photos bundled with gideon-deploy).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="The QDQ ONNX to write.")
-@click.option("--observer", type=click.Choice(OBSERVERS), default="minmax", show_default=True,
-              help="How activation ranges are chosen.")
+@click.option("--observer", type=click.Choice((MODEL_OBSERVER,) + OBSERVERS), default=MODEL_OBSERVER,
+              show_default=True,
+              help="How activation ranges are chosen; model (default): the ONNX metadata quant_observer if the model "
+                   "names one (the bundled Gideon: percentile), else minmax.")
 @click.option("--samples", type=COUNT, default=None, help="Calibration samples (the folder repeats if needed).")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
               help="Write the quantization report as JSON.")

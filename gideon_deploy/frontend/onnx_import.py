@@ -28,7 +28,8 @@ from .evaluate import evaluate, foldable
 HANDLERS = {**ops_nn.HANDLERS, **ops_elementwise.HANDLERS, **ops_tensor.HANDLERS}
 SUPPORTED_OPS = tuple(sorted(set(HANDLERS) | {"Constant"}))
 MIN_OPSET, MAX_OPSET = 7, 21
-KEPT_METADATA = ("adaptive_threshold",)  # metadata_props carried into Graph.metadata (compile's keypoint threshold)
+KEPT_METADATA = ("adaptive_threshold", "quant_observer")  # metadata_props carried into Graph.metadata
+# (compile's keypoint threshold; the observer of --observer model, quant.observers.resolve_observer)
 MAX_ELEMENTS = 1 << 27  # per tensor: 128 Mi elements (512 MiB in float32)
 
 

@@ -19,6 +19,7 @@ from ..ir import Graph
 from ..paths import calibration_dir
 from .calibrate import calibrate
 from .data import Preprocess
+from .observers import resolve_observer
 from .quantize import quantize_graph
 
 
@@ -31,7 +32,7 @@ def default_calibration_source() -> Path:
     return path
 
 
-def quantize_model(graph: Graph, calib_source: str | Path | None = None, observer: str = "minmax",
+def quantize_model(graph: Graph, calib_source: str | Path | None = None, observer: str = "model",
                    samples: int | None = None, quiet: bool = False, report_samples: int = 2,
                    preprocess: Preprocess | None = None, fixed_nonlinear: bool = False,
                    sqnr_threshold_db: float = 20.0, with_qdq: bool = True) -> tuple[Graph, dict[str, Any], dict[str, Any]]:
@@ -43,6 +44,7 @@ def quantize_model(graph: Graph, calib_source: str | Path | None = None, observe
     from .prefold import split_channel_slices
 
     graph = split_channel_slices(graph)  # exact; a no-op after fold_for_int8
+    observer = resolve_observer(observer, graph.metadata)   # "model": the model's metadata, else minmax
     source = default_calibration_source() if calib_source is None else Path(calib_source)
     cal = calibrate(graph, source, observer=observer, samples=samples, preprocess=preprocess, quiet=quiet,
                     keep_inputs=report_samples)
@@ -58,7 +60,7 @@ def quantize_model(graph: Graph, calib_source: str | Path | None = None, observe
 
 
 def quantize_file(model: str | Path, output: str | Path, calib_source: str | Path | None = None,
-                  observer: str = "minmax", samples: int | None = None, quiet: bool = False,
+                  observer: str = "model", samples: int | None = None, quiet: bool = False,
                   input_shapes=None, report_samples: int = 8, report_path: str | Path | None = None,
                   sqnr_threshold_db: float = 20.0, fixed_nonlinear: bool = False) -> dict[str, Any]:
     """Load, fold (``fold_for_int8``), calibrate, quantize MODEL; write the QDQ ONNX (and JSON report) atomically."""

@@ -34,6 +34,26 @@ import numpy as np
 from ..errors import BadInputError
 
 OBSERVERS = ("minmax", "percentile", "entropy", "mse")
+MODEL_OBSERVER = "model"          # the CLI default: the model's own choice (resolve_observer)
+OBSERVER_METADATA = "quant_observer"
+
+
+def resolve_observer(observer: str, metadata) -> str:
+    """The observer to calibrate with: ``observer`` itself, or for "model" the model's ONNX metadata.
+
+    A model may name the observer measured best for it in its metadata_props
+    (``quant_observer``, one of OBSERVERS; the bundled Gideon: percentile,
+    docs/quantization.md); without that key "model" means minmax, the default of
+    every other model. ``metadata`` is Graph.metadata (frontend.onnx_import keeps the key)."""
+    if observer != MODEL_OBSERVER:
+        return observer
+    named = metadata.get(OBSERVER_METADATA)
+    if named is None:
+        return "minmax"
+    if named not in OBSERVERS:
+        raise BadInputError(f"{metadata.get('source', 'the model')}: metadata {OBSERVER_METADATA} = {named!r} is no "
+                            f"observer ({', '.join(OBSERVERS)}): fix the metadata or pass --observer")
+    return named
 
 
 class StreamingHistogram:

@@ -86,3 +86,40 @@ def test_quantize_every_observer(setup, observer):
              "--quiet", "--samples", "5", "--report-samples", "1")
     assert r.exit_code == EXIT_OK, r.output
     assert f"observer {observer}" in r.output
+
+
+def _with_observer(model, path, value):
+    m = onnx.load(model)
+    p = m.metadata_props.add()
+    p.key, p.value = "quant_observer", value
+    onnx.save(m, path)
+    return path
+
+
+def test_the_default_observer_follows_the_models_metadata(setup):
+    """--observer model (the default): the ONNX metadata quant_observer, else minmax; an explicit one wins."""
+    tmp, model, calib = setup
+    tagged = _with_observer(model, tmp / "tagged.onnx", "percentile")
+    common = ("--calib", calib, "--quiet", "--samples", "3", "--report-samples", "1")
+    runs = {}
+    for label, src, extra in (("tagged", tagged, ()), ("tagged_pct", tagged, ("--observer", "percentile")),
+                              ("tagged_mm", tagged, ("--observer", "minmax")), ("plain", model, ()),
+                              ("plain_mm", model, ("--observer", "minmax"))):
+        out = tmp / f"{label}.qdq.onnx"
+        r = _run("quantize", src, "-o", out, *common, *extra)
+        assert r.exit_code == EXIT_OK, r.output
+        runs[label] = (r.output, out.read_bytes())
+    assert "observer percentile" in runs["tagged"][0] and "observer minmax" in runs["plain"][0]
+    assert "observer minmax" in runs["tagged_mm"][0]
+    assert runs["tagged"][1] == runs["tagged_pct"][1]
+    assert runs["plain"][1] == runs["plain_mm"][1]
+
+
+def test_a_bad_observer_in_the_metadata_is_named(setup):
+    tmp, model, calib = setup
+    bad = _with_observer(model, tmp / "bad.onnx", "kl")
+    r = _run("quantize", bad, "--calib", calib, "-o", tmp / "x.onnx", "--quiet")
+    assert r.exit_code == EXIT_BAD_INPUT and "quant_observer" in r.output and "bad.onnx" in r.output
+    assert not (tmp / "x.onnx").exists()
+    r = _run("quantize", bad, "--calib", calib, "-o", tmp / "x.onnx", "--quiet", "--observer", "minmax")
+    assert r.exit_code == EXIT_OK, r.output

@@ -107,3 +107,14 @@ def test_observer_rejects_nan_and_unknown_name():
 def test_empty_observer_gives_zero_range():
     for name in ("minmax", "percentile", "entropy", "mse"):
         assert make_observer(name).range() == (0.0, 0.0)
+
+
+def test_resolve_observer_reads_the_metadata_only_for_model():
+    from gideon_deploy.errors import BadInputError
+    from gideon_deploy.quant.observers import resolve_observer
+
+    assert resolve_observer("model", {}) == "minmax"
+    assert resolve_observer("model", {"quant_observer": "percentile"}) == "percentile"
+    assert resolve_observer("mse", {"quant_observer": "percentile"}) == "mse"
+    with pytest.raises(BadInputError, match="m.onnx: metadata quant_observer = 'x'"):
+        resolve_observer("model", {"quant_observer": "x", "source": "m.onnx"})

@@ -227,6 +227,7 @@ def test_bundled_model_provenance_names_its_recipe_and_its_start():
     assert d["consensus"] == 0.7 and 0 < d["training_keypoints_per_sample"] < 188.7 / 4
     assert d["kp_threshold"] == 0.2 and d["balance"] == "sum" and d["teacher"] == "alike-t_192x256.onnx"
     assert float(meta["adaptive_threshold"]) == d["threshold_calibration"]["threshold"]
+    assert meta["quant_observer"] == "percentile"           # measured better for it (docs/quantization.md)
     start = d["init"]["distill"]                                            # bundled 2026-12-21 to 12-25
     assert d["init"]["sha256"] == "2e48bd515c624df9"                       # docs/distill.md: the run called it base.onnx
     assert start["steps"] == 16000 and start["warp_border"] == "constant" and "cross_view" not in start
