@@ -16,7 +16,7 @@ reads the outputs in their integer form:
 calibration images: the model is folded as the compile pipeline folds it
 (``quant.prefold.fold_for_int8``: ``passes.fold_model`` keeping a BatchNorm that
 follows a ReLU as an Affine) and quantized with ``quant.quantize_model`` and its
-defaults (min/max observers, every calibration image), or, where that entry
+defaults (the observer the model names, else min/max; every calibration image), or, where that entry
 point is absent, ``quant.calibrate`` + ``quantize_graph`` + ``derive_params``.
 """
 from __future__ import annotations
