@@ -52,7 +52,10 @@ def load_int8(model: str | Path, input_shapes: Mapping[str, tuple[int, ...]] | N
         return quant.import_qdq(graph), "qdq"
     folded = fold_for_int8(graph)
     source = calibration or quant.default_calibration_source()
-    cal = quant.calibrate(folded, source, samples=samples, quiet=True)
+    from .quant.observers import MODEL_OBSERVER, resolve_observer
+
+    cal = quant.calibrate(folded, source, observer=resolve_observer(MODEL_OBSERVER, folded.metadata), samples=samples,
+                          quiet=True)
     return quant.quantize_graph(folded, cal.ranges, softmax_floor=cal.softmax_floor), "quantized"
 
 
@@ -283,8 +286,10 @@ def _grid_float_left(b: Build) -> None:
     """The float-left tensors of a QDQ model get grids calibrated on --calib (default: the built-in photos)."""
     from .quant import default_calibration_source
     from .quant.float_left import grid_float_left
+    from .quant.observers import resolve_observer
 
     source = b.calibration or default_calibration_source()
+    b.observer = resolve_observer(b.observer, b.graph.metadata)       # "model": the model's metadata, else minmax
     b.qgraph, own = grid_float_left(b.qgraph, b.model, source, b.observer, b.samples)
     b.quant_report["calibration"] = (f"skipped for the QDQ model's own scales; {len(own)} float-left tensor(s) "
                                      f"given a grid of their own from {own[0]['from']}")
