@@ -233,14 +233,13 @@ def stage_quantize(b: Build) -> None:
     if source is None:
         source = default_calibration_source()
         b.log(f"calibrating on the built-in real photos in {source} (pass --calib DIR for your own data)")
-    from .quant.observers import MODEL_OBSERVER, OBSERVER_METADATA, resolve_observer
+    from .quant.observers import MODEL_OBSERVER, OBSERVER_METADATA
 
-    asked = b.observer
-    b.observer = resolve_observer(asked, b.folded.metadata)       # "model": the model's metadata, else minmax
-    if asked == MODEL_OBSERVER and OBSERVER_METADATA in b.folded.metadata:
-        b.log(f"observer {b.observer} (the model's metadata {OBSERVER_METADATA}; --observer minmax for min-max)")
     b.qgraph, b.params, report = quantize_model(b.folded, source, observer=b.observer, samples=b.samples,
                                                 quiet=True)
+    if b.observer == MODEL_OBSERVER and OBSERVER_METADATA in b.folded.metadata:
+        b.log(f"observer {report['observer']} (the model's metadata {OBSERVER_METADATA}; --observer minmax for min-max)")
+    b.observer = report["observer"]                   # quantize_model resolved "model"
     if report.get("preprocess"):
         b.log(f"calibration: {report.get('samples')} samples from {source}; {report['preprocess']}")
     b.quant_report = {k: v for k, v in report.items() if k != "calibration_seconds"}

@@ -96,9 +96,12 @@ def _with_observer(model, path, value):
     return path
 
 
-def test_the_default_observer_follows_the_models_metadata(setup):
+def test_the_default_observer_follows_the_models_metadata(tmp_path):
     """--observer model (the default): the ONNX metadata quant_observer, else minmax; an explicit one wins."""
-    tmp, model, calib = setup
+    tmp, model, calib = tmp_path, tmp_path / "small.onnx", tmp_path / "calib"
+    onnx.save(small_model(h=48, w=64), model)      # enough values per tensor for percentile to differ from minmax
+    calib.mkdir()
+    write_arrays(calib, (1, 1, 48, 64), n=3)
     tagged = _with_observer(model, tmp / "tagged.onnx", "percentile")
     common = ("--calib", calib, "--quiet", "--samples", "3", "--report-samples", "1")
     runs = {}
@@ -111,7 +114,7 @@ def test_the_default_observer_follows_the_models_metadata(setup):
         runs[label] = (r.output, out.read_bytes())
     assert "observer percentile" in runs["tagged"][0] and "observer minmax" in runs["plain"][0]
     assert "observer minmax" in runs["tagged_mm"][0]
-    assert runs["tagged"][1] == runs["tagged_pct"][1]
+    assert runs["tagged"][1] == runs["tagged_pct"][1] != runs["tagged_mm"][1]
     assert runs["plain"][1] == runs["plain_mm"][1]
 
 

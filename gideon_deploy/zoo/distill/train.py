@@ -151,6 +151,11 @@ def sample_maps(photos: list[Path], idx: list[int], augs: int, seed: int, size: 
     return np.stack(maps)
 
 
+def keypoints_per_sample(pool: dict[str, np.ndarray]) -> float:
+    """Mean count of keypoint targets per sample of a pool."""
+    return float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean())
+
+
 def draw_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None):
     size = pool["images"].shape[1:]
     drawn = []
@@ -467,7 +472,7 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
                      cfg.warp_border)
     val = make_pool(teacher, photos, val_idx, VAL_AUGS, cfg.seed, cache, "val", cb("teacher targets (val)"),
                     cfg.warp_border)
-    teacher_per_sample = float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean())
+    teacher_per_sample = keypoints_per_sample(pool)
     if cfg.consensus > 0:            # training targets only: validation and the threshold keep the teacher's
         from .consensus import filter_pool
 
@@ -502,7 +507,7 @@ def run_training(teacher: Teacher, images: list[str | Path], cfg: DistillConfig,
                "steps": trainer.step, "steps_this_run": trainer.step - start,
                "seconds_this_run": round(time.perf_counter() - t0, 1),
                "teacher_keypoints_per_sample": teacher_per_sample,
-               "training_keypoints_per_sample": float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean()),
+               "training_keypoints_per_sample": keypoints_per_sample(pool),
                "history": trainer.history, "init": trainer.init, "ema_threshold": ema, "threshold_calibration": calibration,
                "adaptive_threshold": calibration["threshold"] if cfg.threshold_rule == "density" else ema}
     return trainer, summary
