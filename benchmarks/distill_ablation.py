@@ -3,6 +3,7 @@
     python benchmarks/distill_ablation.py [--steps 150] [--batch 8] [--teacher ...] [--work /tmp/gideon-ablation]
         [--kp-threshold 0.005] [--balance uncertainty|sum] [--warp-border constant|reflect]
         [--cache DIR] [--warps 3] [--only V,V] [--json OUT.json]
+        [--lr 1e-3] [--schedule plateau|cosine] [--cross-view W] [--consensus TAU]
     python benchmarks/distill_ablation.py --merge A.json B.json ...   # one table from saved rows
 
 Distils each variant with the same schedule (zoo.distill, teacher alike-t by
@@ -48,7 +49,8 @@ def run_variant(args, norm: str, act: str, dim: int, dataset, calib: Path) -> di
     t0 = time.perf_counter()
     cfg = DistillConfig(steps=args.steps, batch=args.batch, crop=128, augs=args.augs, val_every=args.val_every,
                         seed=args.seed, threads=1, kp_threshold=args.kp_threshold, balance=args.balance,
-                        warp_border=args.warp_border)
+                        warp_border=args.warp_border, lr=args.lr, schedule=args.schedule,
+                        cross_view=args.cross_view, consensus=args.consensus)
     s = distill(args.teacher, args.images, out, student={"norm": norm, "act": act, "desc_dim": str(dim)},
                 config=cfg, checkpoint=args.work / name, cache=args.cache or args.work / "targets")
     t1 = time.perf_counter()
@@ -78,7 +80,8 @@ def fmt_change(r: dict, k: str) -> str:
 
 def print_table(rows: list[dict], args) -> None:
     print(f"Distilled from {Path(args.teacher).name}, batch {args.batch} (128x128 crops), seed {args.seed}, "
-          f"teacher keypoints >= {args.kp_threshold}, {args.balance} balance, {args.warp_border} warp border; "
+          f"teacher keypoints >= {args.kp_threshold}, {args.balance} balance, {args.warp_border} warp border, "
+          f"lr {args.lr} ({args.schedule}), cross-view {args.cross_view}, consensus {args.consensus}; "
           "evaluated on the held-out synthetic set (benchmarks/eval_large.py --held-out); int8 = our PTQ "
           "(quant.quantize_model, calib ../shared/images/calib) on our interpreter.\n")
     head = " | ".join(k.replace("_i", " (I)").replace("_v", " (V)") for k in FIGURES)
@@ -112,6 +115,10 @@ def main() -> None:
     ap.add_argument("--kp-threshold", type=float, default=0.005, help="teacher keypoint threshold (zoo distill)")
     ap.add_argument("--balance", default="uncertainty", choices=["uncertainty", "sum"], help="loss balance")
     ap.add_argument("--warp-border", default="constant", choices=["constant", "reflect"])
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--schedule", default="plateau", choices=["plateau", "cosine"])
+    ap.add_argument("--cross-view", type=float, default=0.0, help="cross-view descriptor loss weight (zoo distill)")
+    ap.add_argument("--consensus", type=float, default=0.0, help="homographic consensus of the teacher keypoints")
     ap.add_argument("--cache", type=Path, help="folder of cached teacher targets (same settings)")
     ap.add_argument("--warps", type=int, default=3, help="pairs per photo and kind in the evaluation")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON")
