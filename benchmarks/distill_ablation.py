@@ -3,7 +3,7 @@
     python benchmarks/distill_ablation.py [--steps 150] [--batch 8] [--teacher ...] [--work /tmp/gideon-ablation]
         [--kp-threshold 0.005] [--balance uncertainty|sum] [--warp-border constant|reflect]
         [--cache DIR] [--warps 3] [--only V,V] [--json OUT.json]
-        [--lr 1e-3] [--schedule plateau|cosine] [--cross-view W] [--consensus TAU]
+        [--lr 1e-3] [--schedule plateau|cosine] [--cross-view W] [--consensus TAU] [--init-dir DIR]
     python benchmarks/distill_ablation.py --merge A.json B.json ...   # one table from saved rows
 
 Distils each variant with the same schedule (zoo.distill, teacher alike-t by
@@ -19,6 +19,11 @@ from its metadata. Prints two markdown tables: per variant the float32 figures
 (Rep, MMA@3, MS, Cor per kind) and the int8 change of each with its paired
 bootstrapped 95 % interval, the keypoint agreement with float32 and the
 descriptor standard deviation ratio (std / (1/sqrt(D))) in float32 and int8.
+
+--init-dir DIR fine-tunes instead: each variant starts from DIR/NAME.onnx, the
+student an earlier run wrote (zoo distill --init), so a second stage (e.g.
+--cross-view and --consensus, the bundled model's last stages) can follow a
+first one.
 
 Variants: BatchNorm/Affine x ReLU/PWL at 64-d, and Affine+ReLU at 16 and 256.
 Checkpoints go to --work (resumable); nothing is written into the project.
@@ -50,7 +55,8 @@ def run_variant(args, norm: str, act: str, dim: int, dataset, calib: Path) -> di
     cfg = DistillConfig(steps=args.steps, batch=args.batch, crop=128, augs=args.augs, val_every=args.val_every,
                         seed=args.seed, threads=1, kp_threshold=args.kp_threshold, balance=args.balance,
                         warp_border=args.warp_border, lr=args.lr, schedule=args.schedule,
-                        cross_view=args.cross_view, consensus=args.consensus)
+                        cross_view=args.cross_view, consensus=args.consensus,
+                        init=None if args.init_dir is None else str(args.init_dir / f"{name}.onnx"))
     s = distill(args.teacher, args.images, out, student={"norm": norm, "act": act, "desc_dim": str(dim)},
                 config=cfg, checkpoint=args.work / name, cache=args.cache or args.work / "targets")
     t1 = time.perf_counter()
@@ -119,6 +125,7 @@ def main() -> None:
     ap.add_argument("--schedule", default="plateau", choices=["plateau", "cosine"])
     ap.add_argument("--cross-view", type=float, default=0.0, help="cross-view descriptor loss weight (zoo distill)")
     ap.add_argument("--consensus", type=float, default=0.0, help="homographic consensus of the teacher keypoints")
+    ap.add_argument("--init-dir", type=Path, help="start each variant from NAME.onnx in this folder")
     ap.add_argument("--cache", type=Path, help="folder of cached teacher targets (same settings)")
     ap.add_argument("--warps", type=int, default=3, help="pairs per photo and kind in the evaluation")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON")
