@@ -40,9 +40,10 @@ FIGURES = ("rep_v", "mma1_v", "mma3_v", "ms_v", "rep_i", "mma1_i", "mma3_i", "ms
 
 
 class Swapped:
-    """An extractor: the score map of ``keypoints`` with the descriptor map of ``descriptors``."""
+    """An extractor: the score map of ``keypoints`` with the descriptor map of ``descriptors`` (extractors:
+    image -> Frame, e.g. OrtModel or eval.int8.Int8Model)."""
 
-    def __init__(self, keypoints: OrtModel, descriptors: OrtModel):
+    def __init__(self, keypoints, descriptors):
         self.keypoints, self.descriptors = keypoints, descriptors
 
     def __call__(self, img) -> Frame:
@@ -85,7 +86,7 @@ def main(argv=None) -> int:
     print(f"student {Path(args.student).name}, " + ("float32 against int8" if args.int8 else
           f"teacher {Path(args.teacher).name}") + "; held-out synthetic set "
           f"({summary['pairs_i']} I + {summary['pairs_v']} V pairs), "
-          + ("int8 on our interpreter" if args.int8 else "float32 on onnxruntime")
+          + ("float32 on onnxruntime, int8 on our interpreter" if args.int8 else "float32 on onnxruntime")
           + ", each keypoint source's own threshold\n")
     print("| keypoints | descriptors | " + " | ".join(FIGURES) + " |")
     print("|---|---|" + "---:|" * len(FIGURES))
