@@ -60,11 +60,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, help="also write the rows as JSON")
     args = ap.parse_args(argv)
     names = ("int8", "float32") if args.int8 else ("student", "teacher")
+    data = load_dataset(synthetic=photo_sources(True), seed=args.seed, warps=args.warps)
     if args.int8:
         from gideon_deploy.eval.int8 import Int8Model, load_int8
 
         teacher = OrtModel(args.student)
-        teacher(load_dataset(synthetic=photo_sources(True), seed=args.seed, warps=1, limit=1).sequences[0].images()[0])
+        teacher(data.sequences[0].images()[0])        # one run fixes its output layout, which the int8 side reads
         qgraph, params = load_int8(args.student, shared_dir() / "images" / "calib")
         student = Int8Model(qgraph, params, teacher.channels, teacher.size, teacher.layout)
         student.metadata_threshold = teacher.metadata_threshold
@@ -72,7 +73,6 @@ def main(argv=None) -> int:
         student, teacher = OrtModel(args.student), OrtModel(args.teacher)
     if student.size != teacher.size:
         raise SystemExit(f"{args.student} takes {student.size}, {args.teacher} {teacher.size}: the swap needs one size")
-    data = load_dataset(synthetic=photo_sources(True), seed=args.seed, warps=args.warps)
     rows = []
     s_name, t_name = names
     for kp_name, kp, desc_name, desc in ((t_name, teacher, t_name, teacher), (s_name, student, s_name, student),

@@ -52,10 +52,9 @@ def load_int8(model: str | Path, input_shapes: Mapping[str, tuple[int, ...]] | N
         return quant.import_qdq(graph), "qdq"
     folded = fold_for_int8(graph)
     source = calibration or quant.default_calibration_source()
-    from .quant.observers import MODEL_OBSERVER, resolve_observer
+    from .quant.observers import MODEL_OBSERVER
 
-    cal = quant.calibrate(folded, source, observer=resolve_observer(MODEL_OBSERVER, folded.metadata), samples=samples,
-                          quiet=True)
+    cal = quant.calibrate(folded, source, observer=MODEL_OBSERVER, samples=samples, quiet=True)
     return quant.quantize_graph(folded, cal.ranges, softmax_floor=cal.softmax_floor), "quantized"
 
 

@@ -19,7 +19,6 @@ from ..ir import Graph
 from ..paths import calibration_dir
 from .calibrate import calibrate
 from .data import Preprocess
-from .observers import resolve_observer
 from .quantize import quantize_graph
 
 
@@ -44,14 +43,13 @@ def quantize_model(graph: Graph, calib_source: str | Path | None = None, observe
     from .prefold import split_channel_slices
 
     graph = split_channel_slices(graph)  # exact; a no-op after fold_for_int8
-    observer = resolve_observer(observer, graph.metadata)   # "model": the model's metadata, else minmax
     source = default_calibration_source() if calib_source is None else Path(calib_source)
     cal = calibrate(graph, source, observer=observer, samples=samples, preprocess=preprocess, quiet=quiet,
                     keep_inputs=report_samples)
     qgraph = quantize_graph(graph, cal.ranges, fixed_nonlinear=fixed_nonlinear, softmax_floor=cal.softmax_floor)
     params = derive_params(qgraph)
     qdq = export_qdq(qgraph) if with_qdq else None
-    meta = {"model": graph.name, "observer": observer, "samples": cal.samples, "preprocess": cal.preprocess,
+    meta = {"model": graph.name, "observer": cal.observer, "samples": cal.samples, "preprocess": cal.preprocess,
             "calibration_source": str(source)}
     report = build_report(graph, qgraph, params, cal.inputs, observed=cal.observed, qdq_model=qdq,
                           sqnr_threshold_db=sqnr_threshold_db, meta=meta)

@@ -23,7 +23,7 @@ from ..errors import BadInputError, UnsupportedModelError
 from ..ir import Graph
 from .data import (IMAGE_SUFFIXES, Preprocess, count_samples, default_preprocess, iter_calibration,
                    list_samples)
-from .observers import Observer, make_observer
+from .observers import Observer, make_observer, resolve_observer
 
 FLOAT_DTYPES = ("float32", "float64")
 
@@ -111,8 +111,11 @@ def calibrate(graph: Graph, source: str | Path, observer: str = "minmax", sample
 
     ``runner(graph, inputs, outputs)`` returns a dict of arrays (default
     frontend.run_float). ``keep_inputs`` keeps that many preprocessed inputs
-    for the quantization report (they are small: one image each).
+    for the quantization report (they are small: one image each). ``observer``
+    "model" is the one the graph's metadata names, else minmax
+    (observers.resolve_observer); the Calibration records the resolved name.
     """
+    observer = resolve_observer(observer, graph.metadata)
     if samples is not None and samples <= 0:
         raise BadInputError(f"--samples must be positive, got {samples}")
     run = runner or _default_runner()

@@ -229,7 +229,7 @@ def test_bundled_model_provenance_names_its_recipe_and_its_start():
     assert float(meta["adaptive_threshold"]) == d["threshold_calibration"]["threshold"]
     assert meta["quant_observer"] == "percentile"           # measured better for it (docs/quantization.md)
     start = d["init"]["distill"]                                            # bundled 2026-12-21 to 12-25
-    assert d["init"]["sha256"] == "2e48bd515c624df9"                       # docs/distill.md: the run called it base.onnx
+    assert d["init"]["file"] == "base.onnx" and d["init"]["sha256"] == "2e48bd515c624df9"   # docs/distill.md
     assert start["steps"] == 16000 and start["warp_border"] == "constant" and "cross_view" not in start
     first = start["init"]["distill"]                                        # the 16,000-step one (reflected)
     assert first["steps"] == 16000 and first["balance"] == "sum" and "warp_border" not in first
