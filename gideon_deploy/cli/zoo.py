@@ -1,5 +1,7 @@
-"""`gideon-deploy zoo list` and `gideon-deploy zoo export NAME [options] -o OUT.onnx`."""
+"""`gideon-deploy zoo list`, `zoo export NAME [options] -o OUT.onnx` and `zoo affine STUDENT -o OUT.onnx`."""
 from __future__ import annotations
+
+from pathlib import Path
 
 import click
 
@@ -63,6 +65,23 @@ def export_cmd(name: str, output: str, adaptive_threshold: float | None, pretrai
     click.echo(f"  largest activation {fig['largest_activation_bytes'] / 1024:.1f} KB int8 "
                f"({fig['largest_activation']}); peak live {fig['peak_live_bytes'] / 1024:.1f} KB "
                "int8 in ONNX node order")
+
+
+@zoo.command("affine")
+@click.argument("student", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Output .onnx file.")
+def affine_cmd(student: str, output: str) -> None:
+    """Rewrite STUDENT, a Gideon distilled with --norm batchnorm, with Affine layers.
+
+    Eval-mode BatchNorm is a per-channel affine map, so the result computes the
+    same function (checked on onnxruntime) with the default options' graph, and
+    keeps the student's metadata (docs/distill.md)."""
+    from ..zoo.distill.affine import to_affine
+
+    fig = to_affine(student, output)
+    worst = max(fig["max_abs_diff"].values())
+    click.echo(f"wrote {fig['path']} ({fig['bytes']:,} bytes): gideon --norm affine, "
+               f"max |difference| to {Path(student).name} {worst:.1e} on onnxruntime")
 
 
 def _export_arch(name, output, arch_path, adaptive_threshold, pretrained, options) -> None:

@@ -67,25 +67,31 @@ def file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
+def read_student(path: Path, label: str = "") -> tuple[object, dict[str, str]]:
+    """(ONNX proto, metadata) of file ``path``; BadInputError "{label}{path}: ..." if missing or unreadable."""
+    import onnx
+
+    if not path.is_file():
+        raise BadInputError(f"{label}{path}: no such file")
+    try:
+        proto = onnx.load(str(path))
+    except Exception as exc:  # noqa: BLE001 - any parse failure is the file's fault
+        raise BadInputError(f"{label}{path}: not a readable ONNX file ({type(exc).__name__})") from None
+    return proto, {p.key: p.value for p in proto.metadata_props}
+
+
 def load_student_onnx(module, path: str | Path, options: dict) -> dict:
     """Copy the initialisers of student ONNX ``path`` into ``module`` (a Gideon of ``options``).
 
     Returns the provenance: file name, sha256 prefix and the file's own ``distill``
     metadata (its training), if any."""
-    import onnx
     import torch
     from onnx import numpy_helper
 
     from ..options import options_json, parse_options
 
     path = Path(path)
-    if not path.is_file():
-        raise BadInputError(f"--init {path}: no such file")
-    try:
-        proto = onnx.load(str(path))
-    except Exception as exc:  # noqa: BLE001 - any parse failure is the file's fault
-        raise BadInputError(f"--init {path}: not a readable ONNX file ({type(exc).__name__})") from None
-    meta = {p.key: p.value for p in proto.metadata_props}
+    proto, meta = read_student(path, "--init ")
     if meta.get("model") != "gideon" or "options" not in meta:
         raise BadInputError(f"--init {path}: not a zoo Gideon (metadata model={meta.get('model')!r}); "
                             "give a student written by zoo export or zoo distill")
