@@ -219,17 +219,21 @@ def test_cli_export_pretrained(tmp_path):
 
 
 def test_bundled_model_provenance_names_its_recipe_and_its_start():
-    """The bundled model: the cross-view consensus fine-tune of the black-border fine-tune of the 16,000-step one."""
+    """The bundled model: the affine rewrite of a BatchNorm student, cross-view consensus fine-tune of a 32,000-step one."""
     meta = {p.key: p.value for p in onnx.load(pretrained_path()).metadata_props}
+    assert json.loads(meta["options"])["norm"] == "affine"                  # the default options' graph
+    conv = json.loads(meta["norm_conversion"])                              # bundled since 2026-12-25 (3rd)
+    assert conv["from"] == "batchnorm" and conv["file"] == "gideon_bn_stage2.onnx"
+    assert conv["sha256"] == "72508a8d0351f763"                             # docs/distill.md
     d = json.loads(meta["distill"])
     assert d["warp_border"] == "constant" and d["threshold_rule"] == "density"
-    assert d["cross_view"] == 16.0 and d["schedule"] == "cosine" and d["augs"] == 64 and d["steps"] == 16000
-    assert d["consensus"] == 0.7 and 0 < d["training_keypoints_per_sample"] < 188.7 / 4
+    assert d["cross_view"] == 16.0 and d["schedule"] == "cosine" and d["augs"] == 64 and d["steps"] == 8000
+    assert d["consensus"] == 0.7 and 0 < d["training_keypoints_per_sample"] < 188.7 / 4 and d["lr"] == 5e-4
     assert d["kp_threshold"] == 0.2 and d["balance"] == "sum" and d["teacher"] == "alike-t_192x256.onnx"
     assert float(meta["adaptive_threshold"]) == d["threshold_calibration"]["threshold"]
     assert meta["quant_observer"] == "percentile"           # measured better for it (docs/quantization.md)
-    start = d["init"]["distill"]                                            # bundled 2026-12-21 to 12-25
-    assert d["init"]["file"] == "base.onnx" and d["init"]["sha256"] == "2e48bd515c624df9"   # docs/distill.md
-    assert start["steps"] == 16000 and start["warp_border"] == "constant" and "cross_view" not in start
-    first = start["init"]["distill"]                                        # the 16,000-step one (reflected)
-    assert first["steps"] == 16000 and first["balance"] == "sum" and "warp_border" not in first
+    start = d["init"]["distill"]                                            # the plain 32,000-step student
+    assert d["init"]["file"] == "batchnorm-relu-64.onnx" and d["init"]["sha256"] == "c65070ca08cf35f2"
+    assert start["steps"] == 32000 and start["lr"] == 1e-3 and start["schedule"] == "cosine"
+    assert start["warp_border"] == "constant" and start["augs"] == 64 and start["kp_threshold"] == 0.2
+    assert "cross_view" not in start and "consensus" not in start and "init" not in start   # from seeded weights
