@@ -85,11 +85,23 @@ def fmt_change(r: dict, k: str) -> str:
 
 
 def print_table(rows: list[dict], args) -> None:
+    if args.merge:   # the rows do not record their runs' settings: do not print this command's defaults as theirs
+        print(f"Rows of {', '.join(str(f) for f in args.merge)}, with the settings of the runs that wrote them; "
+              "evaluated on the held-out synthetic set (benchmarks/eval_large.py --held-out).\n")
+    else:
+        print_settings(args)
+    print_rows(rows)
+
+
+def print_settings(args) -> None:
     print(f"Distilled from {Path(args.teacher).name}, batch {args.batch} (128x128 crops), seed {args.seed}, "
           f"teacher keypoints >= {args.kp_threshold}, {args.balance} balance, {args.warp_border} warp border, "
           f"lr {args.lr} ({args.schedule}), cross-view {args.cross_view}, consensus {args.consensus}; "
           "evaluated on the held-out synthetic set (benchmarks/eval_large.py --held-out); int8 = our PTQ "
           "(quant.quantize_model, calib ../shared/images/calib) on our interpreter.\n")
+
+
+def print_rows(rows: list[dict]) -> None:
     head = " | ".join(k.replace("_i", " (I)").replace("_v", " (V)") for k in FIGURES)
     print(f"| variant | steps | val loss | threshold | {head} | std ratio |")
     print("|---|---:|---:|---:|" + "---:|" * len(FIGURES) + "---:|")
