@@ -30,6 +30,13 @@ INPUT_NAME = "image"
 OUTPUT_NAMES = ("heatmap", "descriptors")
 
 
+def set_metadata(proto: onnx.ModelProto, metadata: dict[str, str]) -> None:
+    """Replace ``proto``'s metadata_props by ``metadata``, sorted by key (so the bytes do not depend on its order)."""
+    del proto.metadata_props[:]
+    for key in sorted(metadata):
+        proto.metadata_props.add(key=key, value=str(metadata[key]))
+
+
 def onnx_bytes(module: torch.nn.Module, height: int, width: int, metadata: dict[str, str]) -> bytes:
     """The serialised ONNX of ``module`` at 1x1xHxW with ``metadata`` as metadata_props."""
     was_training = module.training
@@ -47,8 +54,6 @@ def onnx_bytes(module: torch.nn.Module, height: int, width: int, metadata: dict[
     proto = onnx.load_from_string(buf.getvalue())
     proto.producer_name = "gideon-deploy"
     proto.producer_version = __version__
-    del proto.metadata_props[:]
-    for key in sorted(metadata):
-        proto.metadata_props.add(key=key, value=str(metadata[key]))
+    set_metadata(proto, metadata)
     onnx.checker.check_model(proto, full_check=True)
     return proto.SerializeToString(deterministic=True)

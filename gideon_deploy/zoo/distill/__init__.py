@@ -32,6 +32,7 @@ def student_onnx(module, options: dict[str, Any], adaptive_threshold: float | No
     import onnx
 
     from .. import onnx_model
+    from ..onnx_export import set_metadata
 
     thr = None if adaptive_threshold is None else max(MIN_THRESHOLD, float(adaptive_threshold))
     if arch is not None:
@@ -50,9 +51,7 @@ def student_onnx(module, options: dict[str, Any], adaptive_threshold: float | No
     meta = {p.key: p.value for p in model.metadata_props}
     meta["weights"] = f"distilled from {provenance['teacher']}"
     meta["distill"] = json.dumps(provenance, sort_keys=True)
-    del model.metadata_props[:]
-    for k in sorted(meta):
-        model.metadata_props.add(key=k, value=meta[k])
+    set_metadata(model, meta)
     return model.SerializeToString(), fig
 
 

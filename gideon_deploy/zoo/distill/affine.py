@@ -20,7 +20,8 @@ Metadata: the source's (``weights``, ``distill``, ``adaptive_threshold``,
 plus ``norm_conversion`` (JSON: the source's file name, SHA-256 prefix and
 norm, and the rule).
 
-Check: both networks run on onnxruntime (graph optimisations off) on one
+Check: both networks run on onnxruntime (frontend.ort_sessions.float_session, the
+project's float oracle) on one
 seeded input; heatmap and descriptors must agree within ATOL, else nothing is
 written (a RuntimeError: a defect of this module, not of the input).
 Bad input (BadInputError naming the file): not a zoo Gideon, or already affine.
@@ -78,12 +79,10 @@ def affine_state(bn_model, affine_model) -> dict:
     return out
 
 
-def _run(data: bytes, image: np.ndarray) -> list[np.ndarray]:
-    import onnxruntime as ort
+def _run(model, image: np.ndarray) -> list[np.ndarray]:
+    from ...frontend.ort_sessions import float_session
 
-    so = ort.SessionOptions()
-    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
-    sess = ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
+    sess = float_session(model)
     return sess.run(None, {sess.get_inputs()[0].name: image})
 
 
@@ -93,33 +92,30 @@ def affine_bytes(path: str | Path) -> tuple[bytes, dict]:
 
     from .. import onnx_model
     from ..gideon import build_gideon
+    from ..onnx_export import set_metadata
     from ..options import parse_options
     from .warmstart import file_digest, load_student_onnx, read_student
 
     path = Path(path)
     src, meta = read_student(path)
     options = _source_options(path, meta)
-    bn = build_gideon(parse_options("gideon", **options))
+    opts = parse_options("gideon", **options)
+    bn = build_gideon(opts)
     load_student_onnx(bn, path, options)
     affine_options = {**options, "norm": "affine"}
     aff = build_gideon(parse_options("gideon", **affine_options))
-    aff.load_state_dict(affine_state(bn.eval(), aff))
+    aff.load_state_dict(affine_state(bn, aff))
     data, _ = onnx_model("gideon", module=aff.eval(), **affine_options)
     model = onnx.load_from_string(data)
-    new_meta = dict(meta)
-    new_meta["options"] = {p.key: p.value for p in model.metadata_props}["options"]
-    new_meta["norm_conversion"] = json.dumps({"file": path.name, "sha256": file_digest(path), "from": "batchnorm",
-                                              "rule": RULE}, sort_keys=True)
-    del model.metadata_props[:]
-    for k in sorted(new_meta):
-        model.metadata_props.add(key=k, value=new_meta[k])
+    new_meta = {**meta, "options": {p.key: p.value for p in model.metadata_props}["options"],
+                "norm_conversion": json.dumps({"file": path.name, "sha256": file_digest(path), "from": "batchnorm",
+                                               "rule": RULE}, sort_keys=True)}
+    set_metadata(model, new_meta)
     out = model.SerializeToString(deterministic=True)
 
-    opts = parse_options("gideon", **options)
     image = np.random.default_rng(0).random((1, 1, opts.height, opts.width), dtype=np.float32)
     names = [o.name for o in model.graph.output]
-    diffs = {n: float(np.max(np.abs(a - b))) for n, a, b in zip(names, _run(src.SerializeToString(), image),
-                                                               _run(out, image))}
+    diffs = {n: float(np.max(np.abs(a - b))) for n, a, b in zip(names, _run(src, image), _run(out, image))}
     if max(diffs.values()) > ATOL:
         raise RuntimeError(f"to_affine: the rewrite of {path} differs from it by {diffs} (> {ATOL})")
     return out, {"max_abs_diff": diffs}
