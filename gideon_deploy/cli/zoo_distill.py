@@ -8,7 +8,7 @@ import click
 from ..zoo.options import parse_options
 from .options import COUNT, NON_NEGATIVE, UNIT_INTERVAL, as_usage_error
 
-STUDENT_OPTIONS = ("norm", "act", "desc_dim", "blocks", "channels", "height", "width")
+STUDENT_OPTIONS = ("norm", "act", "desc_dim", "blocks", "channels", "det_skip", "det_skip_from", "height", "width")
 
 
 class _Bar:
@@ -47,6 +47,9 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--desc-dim", help="Student descriptor size, 8..512 (default 64).")
 @click.option("--blocks", help="Student body blocks (default inception,residual,inception,residual).")
 @click.option("--channels", help="Student body width (default 96).")
+@click.option("--det-skip", help="Student fine detector path from the H/4 stem features, channels "
+                                 "(default 0, none); --init may name a student without one.")
+@click.option("--det-skip-from", help="gideon: the fine path's source: quarter (H/4 stem features, 3x3 stride 2; default), half (H/2, 4x4 stride 4) or image (8x8 stride 8).")
 @click.option("--height", help="Input height; must equal the teacher's (default 192).")
 @click.option("--width", help="Input width; must equal the teacher's (default 256).")
 @click.option("--steps", type=COUNT, default=3000, show_default=True, help="Training steps (in total, on resume).")
@@ -81,6 +84,8 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--cross-view", type=click.FloatRange(min=0), default=0.0, show_default=True,
               help="Weight of the cross-view descriptor loss: the batch as pairs of two augmented views of a photo, "
                    "the student's cross-similarities trained to the teacher's (0: off).")
+@click.option("--phase-shift", is_flag=True, help="Move each training crop by 0..7 more pixels per axis, so the "
+                                                 "student sees every photo at every phase of its 8x8 cells.")
 @click.option("--consensus", type=click.FloatRange(min=0, max=1), default=0.0, show_default=True,
               help="Train only on the teacher keypoints found again (3 px) in at least this share of the other "
                    "augmented views of their photo that see them (homographic consensus; 0: off).")
@@ -93,8 +98,8 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--arch", "arch_path", type=click.Path(dir_okay=False),
               help="Architecture JSON from `zoo search`: the student (instead of the student options).")
 def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp_threshold, balance, warp_border,
-                threshold_rule, lr, schedule, init, qat, qat_grids, cross_view, consensus, seed, threads, checkpoint, heatmap_output,
-                desc_output, arch_path,
+                threshold_rule, lr, schedule, init, qat, qat_grids, cross_view, consensus, phase_shift, seed, threads,
+                checkpoint, heatmap_output, desc_output, arch_path,
                 **student) -> None:
     """Distil a Gideon student from TEACHER on the CPU (the paper's losses); writes its ONNX."""
     from ..zoo.distill import DistillConfig, distill
@@ -103,7 +108,8 @@ def distill_cmd(teacher, images, output, steps, batch, crop, augs, val_every, kp
                         val_every=val_every, threads=threads, kp_threshold=kp_threshold,
                         balance=balance, warp_border=warp_border, threshold_rule=threshold_rule,
                         init=init, lr=lr, schedule=schedule, qat=qat, qat_grids=qat_grids,
-                        cross_view=cross_view, consensus=consensus)
+                        cross_view=cross_view, consensus=consensus,
+                        phase_shift=phase_shift)
     options = {k: student[k] for k in STUDENT_OPTIONS if student.get(k) is not None}
     as_usage_error(parse_options, "gideon", **options)
     arch = None

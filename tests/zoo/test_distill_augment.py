@@ -56,6 +56,38 @@ def test_transform_moves_image_cells_and_descriptor_grid_together(rot, flip):
     assert np.array_equal(out_img[7::8, 7::8], out_grid)
 
 
+def test_phase_shift_moves_the_crop_off_the_grid_and_interpolates_the_descriptor_cells():
+    """--phase-shift: image and keypoints cropped exactly at (y + py, x + px); the 1/8 descriptors of the
+    shifted cells are the normalised means of the shifted 8 x 8 windows of a full-resolution map."""
+    from gideon_deploy.zoo.distill.teacher import pool_descriptors
+
+    rng = np.random.default_rng(3)
+    draws = [random_transform(rng, (192, 256), 128, phase=True) for _ in range(400)]
+    assert {t.py for t in draws} == set(range(8)) == {t.px for t in draws}
+    assert all(t.y % 8 == 0 and t.x % 8 == 0 and t.y + t.py + 128 <= 192 and t.x + t.px + 128 <= 256
+               for t in draws)
+    plain = [random_transform(np.random.default_rng(3), (192, 256), 128) for _ in range(3)]
+    assert plain[0] == random_transform(np.random.default_rng(3), (192, 256), 128) and plain[0].py == 0
+    image = np.arange(192 * 256).reshape(192, 256)
+    t = Transform(16, 40, 64, 64, 1, True, 5, 3)
+    assert np.array_equal(t.apply(image), Transform(0, 0, 64, 64, 1, True).apply(image[21:, 43:]))
+    # a full-resolution descriptor map smooth along each axis: the mean over a shifted window is the
+    # bilinear blend of the two cell means it straddles (exactly for a map linear within the cells' span)
+    yy, xx = np.mgrid[0:192, 0:256].astype(np.float64)
+    full = np.stack([np.ones_like(yy), yy / 192, xx / 256])
+    cells = pool_descriptors(full, 1)
+    t = Transform(16, 40, 64, 64, 0, False, 4, 6)
+    want = pool_descriptors(full[:, 20:20 + 64, 46:46 + 64], 1)
+    got = t.apply(cells, cell=8)
+    assert got.shape == want.shape == (3, 8, 8)
+    assert np.allclose(got, want, atol=2e-4)
+    assert np.allclose(np.sqrt((got ** 2).sum(0)), 1.0, atol=1e-6)
+    with pytest.raises(BadInputError, match="--phase-shift"):
+        random_transform(np.random.default_rng(0), (192, 256), None, phase=True)
+    with pytest.raises(BadInputError, match="--crop 192.*with --phase-shift"):
+        random_transform(np.random.default_rng(0), (192, 256), 192, phase=True)
+
+
 def test_pool_descriptors_mean_pools_and_normalises():
     d = np.zeros((2, 16, 16))
     d[0, :8, :8] = 3.0

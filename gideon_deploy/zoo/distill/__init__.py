@@ -107,6 +107,8 @@ def distill(teacher: str | Path, images: list[str | Path], output: str | Path, *
         provenance["schedule"] = cfg.schedule
     if cfg.cross_view:
         provenance["cross_view"] = cfg.cross_view
+    if cfg.phase_shift:
+        provenance["phase_shift"] = True
     if cfg.consensus:
         provenance["consensus"] = cfg.consensus
         provenance["training_keypoints_per_sample"] = round(summary["training_keypoints_per_sample"], 2)

@@ -17,11 +17,14 @@ Two stages, both deterministic for a seed:
    (192 x 256). The generator for photo i, augmentation j is
    ``np.random.default_rng([seed, i, j])``.
 
-2. ``crop_transform`` - every training step, on a sample *and* its teacher targets
+2. ``random_transform`` - every training step, on a sample *and* its teacher targets
    together: a random crop of ``crop`` x ``crop`` pixels aligned to the 8-pixel
    grid (so the 1/8 descriptor grid is cropped exactly), then one of the eight
    symmetries of the square (rotation by 0/90/180/270, optionally a horizontal
    flip). A square crop is what makes 90/270 rotations possible within a batch.
+   With ``phase`` (``--phase-shift``) the crop moves by 0..7 more pixels along
+   each axis: without it, the half of the samples with no homography shows each
+   photo at one phase of the 8 x 8 cells only.
 """
 from __future__ import annotations
 
@@ -113,7 +116,7 @@ def augmented_view(img: np.ndarray, rng: np.random.Generator, size: tuple[int, i
 
 @dataclass(frozen=True)
 class Transform:
-    """An 8-aligned h x w crop at (y, x), then ``rot`` quarter turns and a horizontal flip."""
+    """An h x w crop at (y + py, x + px), (y, x) 8-aligned, then ``rot`` quarter turns and a horizontal flip."""
 
     y: int
     x: int
@@ -121,27 +124,64 @@ class Transform:
     w: int
     rot: int
     flip: bool
+    py: int = 0
+    px: int = 0
 
     def apply(self, a: np.ndarray, cell: int = 1) -> np.ndarray:
         """Apply to an array whose last two axes are the image (cell 1) or its 1/8 grid (cell 8)."""
         y, x, h, w = self.y // cell, self.x // cell, self.h // cell, self.w // cell
-        out = a[..., y:y + h, x:x + w]
+        if cell == 1:
+            out = a[..., y + self.py:y + self.py + h, x + self.px:x + self.px + w]
+        elif self.py or self.px:
+            out = _subcell(a, y, x, h, w, self.py / cell, self.px / cell)
+        else:
+            out = a[..., y:y + h, x:x + w]
         out = np.rot90(out, self.rot, axes=(-2, -1))
         if self.flip:
             out = out[..., :, ::-1]
         return np.ascontiguousarray(out)
 
 
-def random_transform(rng: np.random.Generator, size: tuple[int, int], side: int | None) -> Transform:
+def _subcell(a: np.ndarray, y: int, x: int, h: int, w: int, fy: float, fx: float) -> np.ndarray:
+    """The h x w cells of a 1/8 descriptor grid (C x H/8 x W/8) seen from a crop fy, fx cells below and
+    right of cell (y, x): bilinear, then L2-normalised along C.
+
+    Cell i of the shifted crop is centred fy cells after grid cell y + i, so it takes
+    (1 - fy) of row y + i and fy of row y + i + 1 (the last row repeated at the edge), and
+    likewise along x. For the teacher's mean-pooled cells (teacher.pool_descriptors) this
+    is the mean over the shifted cell up to the cells' normalisation, which is redone."""
+    rows = np.minimum(np.arange(y, y + h + 1), a.shape[-2] - 1)
+    cols = np.minimum(np.arange(x, x + w + 1), a.shape[-1] - 1)
+    g = a[..., rows[:, None], cols[None, :]].astype(np.float32)
+    top = (1 - fx) * g[..., :-1, :-1] + fx * g[..., :-1, 1:]
+    bottom = (1 - fx) * g[..., 1:, :-1] + fx * g[..., 1:, 1:]
+    out = (1 - fy) * top + fy * bottom
+    return out / np.maximum(np.sqrt((out * out).sum(axis=-3, keepdims=True)), np.float32(1e-12))
+
+
+def random_transform(rng: np.random.Generator, size: tuple[int, int], side: int | None,
+                     phase: bool = False) -> Transform:
     """A uniformly random grid-aligned square crop and symmetry of the square.
 
     ``side`` None: no crop; the rotation is then 0 or 180 degrees (the shape stays).
+    ``phase``: the crop also moves by a uniform (py, px) in 0..7 pixels (the 8-aligned
+    origin is drawn among those that leave room for it), so the student sees every
+    photo at every phase of its 8 x 8 cells; the image and keypoints are cropped there
+    exactly, the teacher's 1/8 descriptors interpolated (_subcell). The draws of a
+    run without it are unchanged.
     """
     h, w = size
     if side is None:
+        if phase:
+            raise BadInputError("--phase-shift moves the crop inside the sample: give --crop")
         return Transform(0, 0, h, w, 2 * int(rng.integers(0, 2)), bool(rng.integers(0, 2)))
-    if side % CELL or side > min(h, w) or side < CELL:
-        raise BadInputError(f"--crop {side}: must be a multiple of {CELL} in [{CELL}, {min(h, w)}]")
-    y = CELL * int(rng.integers(0, (h - side) // CELL + 1))
-    x = CELL * int(rng.integers(0, (w - side) // CELL + 1))
-    return Transform(y, x, side, side, int(rng.integers(0, 4)), bool(rng.integers(0, 2)))
+    room = CELL - 1 if phase else 0
+    if side % CELL or side + room > min(h, w) or side < CELL:
+        raise BadInputError(f"--crop {side}: must be a multiple of {CELL} in [{CELL}, {min(h, w) - room}]"
+                            + (" with --phase-shift" if phase else ""))
+    y = CELL * int(rng.integers(0, (h - side - room) // CELL + 1))
+    x = CELL * int(rng.integers(0, (w - side - room) // CELL + 1))
+    t = Transform(y, x, side, side, int(rng.integers(0, 4)), bool(rng.integers(0, 2)))
+    if not phase:
+        return t
+    return Transform(t.y, t.x, t.h, t.w, t.rot, t.flip, int(rng.integers(0, CELL)), int(rng.integers(0, CELL)))

@@ -106,6 +106,7 @@ class DistillConfig:
     qat_grids: str = "deployment"           # its activation grids: compile's on the start, or "running" extremes
     cross_view: float = 0.0                 # weight of the cross-view descriptor loss (0: off; pairs of views)
     consensus: float = 0.0                  # keep teacher keypoints repeated in this share of views (0: off)
+    phase_shift: bool = False               # crops at every phase of the 8 x 8 cells (augment.random_transform)
     student: dict[str, Any] = field(default_factory=dict)
     arch: dict[str, Any] | None = None      # an architecture JSON (zoo search): the student instead of Gideon
 
@@ -156,12 +157,13 @@ def keypoints_per_sample(pool: dict[str, np.ndarray]) -> float:
     return float(pool["keypoints"].reshape(len(pool["images"]), -1).sum(1).mean())
 
 
-def draw_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None):
+def draw_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None,
+               phase: bool = False):
     size = pool["images"].shape[1:]
     drawn = []
     for _ in range(batch):
         k = int(rng.integers(0, len(pool["images"])))
-        drawn.append((k, random_transform(rng, size, crop)))
+        drawn.append((k, random_transform(rng, size, crop, phase)))
     return batch_tensors(pool, drawn)
 
 
@@ -177,7 +179,7 @@ def batch_tensors(pool: dict[str, np.ndarray], drawn: list) -> tuple:
 
 
 def draw_pair_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch: int, crop: int | None,
-                    augs: int):
+                    augs: int, phase: bool = False):
     """draw_batch as batch/2 pairs [a0, b0, a1, b1, ...]: two samples of one photo, one crop window and symmetry.
 
     Sample k of the pool is augmentation k % augs of photo k // augs (make_pool's order); its partner is
@@ -187,7 +189,7 @@ def draw_pair_batch(pool: dict[str, np.ndarray], rng: np.random.Generator, batch
     for _ in range(batch // 2):
         k = int(rng.integers(0, len(pool["images"])))
         j = (k % augs + 1 + int(rng.integers(0, augs - 1))) % augs
-        t = random_transform(rng, size, crop)
+        t = random_transform(rng, size, crop, phase)
         drawn += [(k, t), (k - k % augs + j, t)]
     return batch_tensors(pool, drawn)
 
@@ -349,10 +351,10 @@ class Trainer:
 
         cross = None
         if self.cfg.cross_view > 0:
-            x, kp, td = draw_pair_batch(pool, rng, self.cfg.batch, self.cfg.crop, self.cfg.augs)
+            x, kp, td = draw_pair_batch(pool, rng, self.cfg.batch, self.cfg.crop, self.cfg.augs, self.cfg.phase_shift)
             ld, lr, heat, cross = cross_view_losses(self.model, x, kp, td)
         else:
-            x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop)
+            x, kp, td = draw_batch(pool, rng, self.cfg.batch, self.cfg.crop, self.cfg.phase_shift)
             ld, lr, heat = step_losses(self.model, self.reference, x, kp, td)
         loss = self.weights(ld, lr) if self.cfg.balance == "uncertainty" else ld + lr
         if cross is not None:
@@ -418,6 +420,8 @@ def config_key(cfg: DistillConfig, teacher: Path, photos: list[Path]) -> str:
         d.pop("cross_view")
     if not d["consensus"]:
         d.pop("consensus")
+    if not d["phase_shift"]:
+        d.pop("phase_shift")
     if d["init"] is None:
         d.pop("init")
     else:                                               # the starting weights by content, not by path
