@@ -33,9 +33,6 @@ def list_cmd() -> None:
 @click.option("--blocks", help="gideon: body blocks among conv,residual,bottleneck,inception "
                                "(default inception,residual,inception,residual).")
 @click.option("--channels", help="gideon: body width, a multiple of 8 (default 96).")
-@click.option("--det-skip", help="gideon: channels of a fine detector path from the H/4 stem features, "
-                                 "a multiple of 8 (default 0, none).")
-@click.option("--det-skip-from", help="gideon: the fine path's source: quarter (H/4 stem features, 3x3 stride 2; default), half (H/2, 4x4 stride 4) or image (8x8 stride 8).")
 @click.option("--height", help="Input height, a multiple of 8 (default 192).")
 @click.option("--width", help="Input width, a multiple of 8 (default 256).")
 @click.option("--seed", help="Seed of the untrained weights (default 0).")

@@ -8,7 +8,7 @@ import click
 from ..zoo.options import parse_options
 from .options import COUNT, NON_NEGATIVE, UNIT_INTERVAL, as_usage_error
 
-STUDENT_OPTIONS = ("norm", "act", "desc_dim", "blocks", "channels", "det_skip", "det_skip_from", "height", "width")
+STUDENT_OPTIONS = ("norm", "act", "desc_dim", "blocks", "channels", "height", "width")
 
 
 class _Bar:
@@ -47,9 +47,6 @@ def _split_dirs(values: tuple[str, ...]) -> list[str]:
 @click.option("--desc-dim", help="Student descriptor size, 8..512 (default 64).")
 @click.option("--blocks", help="Student body blocks (default inception,residual,inception,residual).")
 @click.option("--channels", help="Student body width (default 96).")
-@click.option("--det-skip", help="Student fine detector path from the H/4 stem features, channels "
-                                 "(default 0, none); --init may name a student without one.")
-@click.option("--det-skip-from", help="gideon: the fine path's source: quarter (H/4 stem features, 3x3 stride 2; default), half (H/2, 4x4 stride 4) or image (8x8 stride 8).")
 @click.option("--height", help="Input height; must equal the teacher's (default 192).")
 @click.option("--width", help="Input width; must equal the teacher's (default 256).")
 @click.option("--steps", type=COUNT, default=3000, show_default=True, help="Training steps (in total, on resume).")

@@ -9,12 +9,6 @@ Input: 1x1xHxW grey image in [0, 1] (default 192x256).
   residual), each a layers.BLOCKS entry at H/8 with ``channels`` (default 96)
   outputs; the first block takes the stem's 64 channels.
 - Detector head: 3x3 conv-norm-act to 128, 1x1 conv (with bias) to 65 logits.
-  With ``--det-skip C`` (default 0, none) a finer path feeds it: the stem's
-  H/4 features (32 channels) through a 3x3 stride-2 conv-norm-act to C
-  channels at H/8 (``det_skip``), concatenated after the body's output, so
-  det_hidden reads ``concat(body(x), det_skip(stem_2(x)))`` (96 + C channels).
-  The body sees only H/8 features; the detector then also sees edges at twice
-  the resolution, for where in its 8x8 cell a keypoint sits.
 - Descriptor head: 3x3 conv-norm-act to 128, 1x1 conv (with bias) to D.
 
 Outputs. ``forward_train`` (and ``forward`` in training mode) returns
@@ -75,38 +69,20 @@ class KeypointNet(nn.Module):
 class StemBodyHeads(KeypointNet):
     """Gideon's skeleton: the fixed stem, a body (an nn.Sequential at H/8) and the two heads."""
 
-    def build(self, norm: str, act: str, body: nn.Sequential, cin: int, desc_dim: int, det_skip: int = 0,
-              det_skip_from: str = "quarter") -> None:
-        """Registers stem, body, det_hidden, det_out, desc_hidden, desc_out (in that order), then det_skip."""
+    def build(self, norm: str, act: str, body: nn.Sequential, cin: int, desc_dim: int) -> None:
+        """Registers stem, body, det_hidden, det_out, desc_hidden, desc_out (in that order)."""
         cna = lambda i, o, k, **kw: ConvNormAct(i, o, k, norm=norm, act=act, **kw)  # noqa: E731
         c1, c2, c3 = STEM_CHANNELS
         self.stem = nn.Sequential(cna(1, c1, 3, stride=2), cna(c1, c2, 3, stride=2), cna(c2, c3, 3, stride=2))
         self.body = body
-        self.det_hidden = cna(cin + det_skip, HEAD_CHANNELS, 3)
+        self.det_hidden = cna(cin, HEAD_CHANNELS, 3)
         self.det_out = nn.Conv2d(HEAD_CHANNELS, CELL * CELL + 1, 1)
         self.desc_hidden = cna(cin, HEAD_CHANNELS, 3)
         self.desc_out = nn.Conv2d(HEAD_CHANNELS, desc_dim, 1)
-        self.det_skip_from = det_skip_from
-        if not det_skip:
-            self.det_skip = None
-        elif det_skip_from == "quarter":
-            self.det_skip = cna(c2, det_skip, 3, stride=2)
-        elif det_skip_from == "half":
-            self.det_skip = cna(c1, det_skip, 4, stride=4, padding=0)
-        else:
-            self.det_skip = cna(1, det_skip, 8, stride=8, padding=0)
 
     def forward_train(self, image: torch.Tensor) -> GideonOutput:
-        if self.det_skip is None:
-            features = self.body(self.stem(image))
-            det_in = features
-        else:
-            half = self.stem[0](image)
-            quarter = self.stem[1](half)
-            features = self.body(self.stem[2](quarter))
-            src = {"quarter": quarter, "half": half, "image": image}[self.det_skip_from]
-            det_in = torch.cat([features, self.det_skip(src)], dim=1)
-        logits = self.det_out(self.det_hidden(det_in))
+        features = self.body(self.stem(image))
+        logits = self.det_out(self.det_hidden(features))
         raw = self.desc_out(self.desc_hidden(features))
         return GideonOutput(logits, raw, normalize_descriptors(raw))
 
@@ -119,8 +95,7 @@ class Gideon(StemBodyHeads):
         for kind in opts.blocks:
             blocks.append(BLOCKS[kind](cin, opts.channels, opts.norm, opts.act))
             cin = opts.channels
-        self.build(opts.norm, opts.act, nn.Sequential(*blocks), cin, opts.desc_dim, opts.det_skip,
-                   opts.det_skip_from)
+        self.build(opts.norm, opts.act, nn.Sequential(*blocks), cin, opts.desc_dim)
 
 
 def build_gideon(opts: GideonOptions) -> Gideon:

@@ -58,8 +58,8 @@ class ConvNormAct(nn.Sequential):
     """Bias-free conv, norm, then an activation of the given role (or none)."""
 
     def __init__(self, cin: int, cout: int, k: int, *, norm: str, act: str,
-                 role: str | None = "out", stride: int = 1, padding: int | None = None):
-        layers = [nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2 if padding is None else padding, bias=False),
+                 role: str | None = "out", stride: int = 1):
+        layers = [nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2, bias=False),
                   make_norm(norm, cout)]
         if role is not None:
             layers.append(make_act(act, role))

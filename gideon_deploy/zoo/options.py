@@ -16,13 +16,11 @@ from ..errors import BadInputError
 
 BLOCK_KINDS = ("conv", "residual", "bottleneck", "inception")
 NORMS = ("affine", "batchnorm")
-DET_SKIP_SOURCES = ("quarter", "half", "image")
 ACTS = ("relu", "pwl")
 DEFAULT_BLOCKS = ("inception", "residual", "inception", "residual")
 DESC_DIM_RANGE = (8, 512)
 SIZE_RANGE = (8, 4096)
 CHANNELS_RANGE = (16, 512)
-DET_SKIP_RANGE = (0, 128)
 
 
 @dataclass(frozen=True)
@@ -36,8 +34,6 @@ class GideonOptions:
     width: int = 256
     blocks: tuple[str, ...] = DEFAULT_BLOCKS
     channels: int = 96
-    det_skip: int = 0
-    det_skip_from: str = "quarter"
     seed: int = 0
     weights: str | None = None
 
@@ -121,10 +117,6 @@ def _validate(cls: type, values: dict[str, Any]) -> dict[str, Any]:
             out[key] = _int_in(out[key], key, *SIZE_RANGE, multiple=8)
     if "channels" in out:
         out["channels"] = _int_in(out["channels"], "channels", *CHANNELS_RANGE, multiple=8)
-    if "det_skip" in out:
-        out["det_skip"] = _int_in(out["det_skip"], "det_skip", *DET_SKIP_RANGE, multiple=8)
-    if "det_skip_from" in out:
-        out["det_skip_from"] = _choice(out["det_skip_from"], "det_skip_from", DET_SKIP_SOURCES)
     if "seed" in out:
         out["seed"] = _int_in(out["seed"], "seed", 0, 2**63 - 1)
     if "blocks" in out:

@@ -96,26 +96,3 @@ def test_init_does_not_combine_with_a_searched_architecture(trained):
     path, _ = trained
     with pytest.raises(BadInputError, match="--init .*--arch"):
         Trainer(DistillConfig(student=dict(TINY), init=str(path), arch={"slots": []}))
-
-
-def test_a_fine_detector_path_grows_from_a_student_without_one(trained):
-    """--det-skip with --init of a student without it: the same function at step 0 (onnxruntime oracle)."""
-    import onnxruntime as ort
-
-    path, _ = trained
-    grown = build("gideon", det_skip=8, **TINY)
-    prov = load_student_onnx(grown, path, {"det_skip": 8, **TINY})
-    assert prov["grown"] == {"det_skip": 8} and prov["distill"]["steps"] == 7
-    w = grown.det_hidden[0].weight.detach().numpy()
-    assert not np.any(w[:, 16:]) and np.any(w[:, :16])
-    image = np.random.default_rng(5).random((1, 1, 192, 256), dtype=np.float32)
-    opts = ort.SessionOptions()
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
-    run = lambda data: ort.InferenceSession(data, opts, providers=["CPUExecutionProvider"]).run(  # noqa: E731
-        None, {"image": image})
-    want = run(path.read_bytes())
-    got = run(onnx_bytes(grown, 192, 256, {}))
-    assert all(np.allclose(g, x, atol=1e-6) for g, x in zip(got, want))
-    with pytest.raises(BadInputError, match="differ in channels, det_skip"):   # growth only, nothing else
-        load_student_onnx(build("gideon", det_skip=8, blocks="conv,residual", channels=24), path,
-                          {"det_skip": 8, "blocks": "conv,residual", "channels": 24})

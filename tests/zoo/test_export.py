@@ -30,7 +30,6 @@ GIDEON_VARIANTS = [
     {"desc_dim": 256, "height": 96, "width": 128},
     {"blocks": "conv,bottleneck,inception,residual,conv", "channels": 64, "height": 96, "width": 128},
     {"blocks": "bottleneck", "norm": "batchnorm", "height": 64, "width": 96},
-    {"det_skip": 16, "blocks": "conv,residual", "channels": 32, "height": 64, "width": 96},
 ]
 _CACHE: dict = {}
 
@@ -92,20 +91,6 @@ def test_gideon_variant_matches_torch(options):
     for op in ("Softmax", "DepthToSpace", "ReduceL2", "Div"):
         assert ops[op] == 1, op
     assert fig["params"] == sum(p.numel() for p in module.parameters())
-    assert ops["Concat"] == opts.blocks.count("inception") + int(opts.det_skip > 0)
-
-
-def test_det_skip_feeds_the_detector_only():
-    """--det-skip: det_hidden reads the body's output and the H/4 path; the descriptors do not change."""
-    tiny = {"blocks": "conv,residual", "channels": 32, "height": 64, "width": 96}
-    plain, skip = zoo.build("gideon", **tiny), zoo.build("gideon", det_skip=16, **tiny)
-    assert skip.det_hidden[0].in_channels == 32 + 16 and skip.det_skip[0].stride == (2, 2)
-    assert plain.det_skip is None
-    image = torch.from_numpy(real_image(64, 96))
-    with torch.no_grad():
-        a, b = plain.forward_train(image), skip.forward_train(image)
-    assert torch.equal(a.descriptors_raw, b.descriptors_raw)     # per-layer seeds: same stem, body, desc head
-    assert not torch.allclose(a.logits, b.logits)
 
 
 def test_superpoint_matches_torch():

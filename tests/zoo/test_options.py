@@ -40,8 +40,6 @@ def test_string_values_are_parsed_as_integers():
     ("gideon", {"channels": 20}, "--channels 20"),
     ("gideon", {"blocks": "conv,transformer"}, "unknown block 'transformer'"),
     ("gideon", {"blocks": ""}, "at least one block"),
-    ("gideon", {"det_skip": 12}, "--det-skip 12: must be in 0..128 and a multiple of 8"),
-    ("gideon", {"det_skip": 136}, "--det-skip 136"),
     ("superpoint", {"norm": "affine"}, "has no option --norm"),
     ("superpoint", {"desc_dim": 64}, "has no option --desc-dim"),
     ("nope", {}, "unknown zoo model 'nope'; choose one of: gideon, superpoint"),

@@ -11,10 +11,8 @@ elements all equal k + 1 and whose size equals that tensor's came from tensor k
 then tensor k := initialiser values, reshaped.
 
 Checks, each a BadInputError naming the file: the ONNX must be a zoo Gideon
-(metadata ``model``) with the same options (metadata ``options``, seed aside;
-an option the file does not record has its default), and every initialiser
-value finite. One difference is allowed: a student with ``--det-skip C`` may
-start from one without (``_grow_det_skip``). The oracle in the tests: loading the
+(metadata ``model``) with the same options (metadata ``options``, seed aside),
+and every initialiser value finite. The oracle in the tests: loading the
 bundled model into a seeded Gideon and exporting it again gives the bundled
 model's initialisers bit for bit.
 """
@@ -99,11 +97,8 @@ def load_student_onnx(module, path: str | Path, options: dict) -> dict:
                             "give a student written by zoo export or zoo distill")
     opts = parse_options("gideon", **options)
     mine = json.loads(options_json(opts))
-    # a key the file does not record is an option added since it was written: its default
-    theirs = {**json.loads(options_json(parse_options("gideon"))), **json.loads(meta["options"])}
+    theirs = json.loads(meta["options"])
     diff = sorted(k for k in set(mine) | set(theirs) if k != "seed" and mine.get(k) != theirs.get(k))
-    if "det_skip" in diff and set(diff) <= {"det_skip", "det_skip_from"} and theirs["det_skip"] == 0:
-        return _grow_det_skip(module, path, theirs)
     if diff:
         raise BadInputError(f"--init {path}: its student options differ in {', '.join(diff)} "
                             f"({', '.join(f'{k}={theirs.get(k)!r}' for k in diff)}); give the same options")
@@ -120,41 +115,7 @@ def load_student_onnx(module, path: str | Path, options: dict) -> dict:
             if not np.all(np.isfinite(a)):
                 raise BadInputError(f"--init {path}: initialiser {mapping[name]} is not finite")
             t.copy_(torch.from_numpy(np.array(a, dtype=np.float32)).reshape(t.shape))
-    return _provenance(path, meta)
-
-
-def _provenance(path: Path, meta: dict[str, str]) -> dict:
     out = {"file": path.name, "sha256": file_digest(path)}
     if "distill" in meta:
         out["distill"] = json.loads(meta["distill"])
-    return out
-
-
-def _grow_det_skip(module, path: Path, theirs: dict) -> dict:
-    """Warm start of a student with a fine detector path from one without (``--det-skip``).
-
-    Every tensor of the file's network is copied; det_hidden's convolution gets
-    zeros for the weights that read the new det_skip channels, and det_skip
-    keeps its seeded weights, so the grown student computes the file's
-    function exactly at step 0 and training decides what the new path adds."""
-    import torch
-
-    from ..gideon import Gideon
-    from ..options import parse_options
-
-    base_opts = {k: v for k, v in theirs.items() if k not in ("weights", "seed") and v is not None}
-    base = Gideon(parse_options("gideon", **base_opts))
-    out = load_student_onnx(base, path, base_opts)
-    mine = module.state_dict()
-    with torch.no_grad():
-        for name, t in base.state_dict().items():
-            target = mine[name]
-            if target.shape == t.shape:
-                target.copy_(t)
-            elif name == "det_hidden.0.weight" and target.shape[1] > t.shape[1]:
-                target.zero_()
-                target[:, :t.shape[1]].copy_(t)
-            else:   # a change of the network, not of the user's file
-                raise RuntimeError(f"warm start: {name} is {tuple(t.shape)} in the file, {tuple(target.shape)} here")
-    out["grown"] = {"det_skip": int(module.det_skip[0].out_channels)}
     return out
