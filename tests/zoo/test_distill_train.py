@@ -100,6 +100,23 @@ def test_cross_view_pairs_two_views_of_one_photo_under_one_crop():
     assert len({int(sample[2 * m, 0, 0]) for m in range(4)}) > 1
 
 
+def test_phase_shift_trains_on_off_grid_crops_and_keys_only_when_on(photos, tmp_path):
+    from gideon_deploy.zoo.distill.train import draw_batch
+
+    t = Teacher(TEACHER)
+    pool = make_pool(t, sorted(photos.iterdir()), [0, 1], 2, 0, tmp_path, "train")
+    on = DistillConfig(steps=1, batch=4, crop=64, augs=2, balance="sum", phase_shift=True, student=dict(TINY))
+    info = Trainer(on).train_step(pool, np.random.default_rng([0, 1, 0]))
+    assert np.isfinite(info["loss"]) and info["det"] > 0
+    shifted = draw_batch(pool, np.random.default_rng([0, 1, 0]), 4, 64, phase=True)
+    plain = draw_batch(pool, np.random.default_rng([0, 1, 0]), 4, 64)
+    assert shifted[0].shape == plain[0].shape and shifted[2].shape == plain[2].shape
+    assert not np.array_equal(shifted[0].numpy(), plain[0].numpy())
+    off = DistillConfig(steps=1, batch=4, crop=64, augs=2, balance="sum", student=dict(TINY))
+    assert "phase_shift" not in config_key(off, TEACHER, [TEACHER])
+    assert '"phase_shift": true' in config_key(on, TEACHER, [TEACHER])
+
+
 def test_cross_view_adds_its_weighted_loss_and_keys_only_when_on(photos, tmp_path):
     augs = 2
     t = Teacher(TEACHER)

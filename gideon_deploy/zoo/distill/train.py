@@ -11,7 +11,8 @@
 - Step s draws its batch with ``default_rng([seed, 1, s])``: ``batch`` samples
   uniformly with replacement, each with a random grid-aligned square crop
   (``crop`` pixels, default 128) and one of the 8 symmetries of the square
-  (augment.random_transform), applied to image and targets alike. Because the
+  (augment.random_transform), applied to image and targets alike; with
+  ``phase_shift`` the crop also moves 0..7 px off the 8-pixel grid. Because the
   batch depends only on (seed, step), a resumed run draws the same batches.
 - Loss: uncertainty-weighted focal + relational KL (losses.py), or with
   ``balance="sum"`` their plain sum (the learned weights then stay at 1); AdamW (lr 1e-3,
