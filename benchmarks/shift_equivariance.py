@@ -32,7 +32,8 @@ import numpy as np
 from gideon_deploy import imageio
 from gideon_deploy.eval.bootstrap import mean_ci
 from gideon_deploy.eval.datasets import list_photos
-from gideon_deploy.eval.keypoints import adaptive_level, detect_keypoints, threshold_level
+from gideon_deploy.eval.keypoints import detect_keypoints
+from gideon_deploy.eval.protocol import sequence_level
 from gideon_deploy.eval.runners import OrtModel
 from gideon_deploy.eval.shift import shift_agreement, shifted_crops
 
@@ -44,13 +45,11 @@ DISTANCES = {"within_1px": 1.0, "within_3px": 3.0, "same_pixel": 0.0}
 
 
 def detections(model: OrtModel, images: dict) -> dict[tuple[int, int], np.ndarray]:
-    frames = {k: model(img) for k, img in images.items()}
-    if model.metadata_threshold is not None:
-        levels = {k: threshold_level(model.metadata_threshold, f.scores) for k, f in frames.items()}
-    else:
-        level = adaptive_level(f.scores.levels for f in frames.values())
-        levels = dict.fromkeys(frames, level)
-    return {k: detect_keypoints(f.scores, levels[k]).xy()[:1000] for k, f in frames.items()}
+    """Keypoints (x, y) of every crop at eval's threshold rule (eval.protocol.sequence_level)."""
+    keys = list(images)
+    frames = [model(images[k]) for k in keys]
+    levels = sequence_level(frames, "adaptive", model.metadata_threshold)
+    return {k: detect_keypoints(f.scores, level).xy() for k, f, level in zip(keys, frames, levels)}
 
 
 def measure(path: Path, photos: list[Path]) -> dict:

@@ -66,8 +66,11 @@ def test_phase_shift_moves_the_crop_off_the_grid_and_interpolates_the_descriptor
     assert {t.py for t in draws} == set(range(8)) == {t.px for t in draws}
     assert all(t.y % 8 == 0 and t.x % 8 == 0 and t.y + t.py + 128 <= 192 and t.x + t.px + 128 <= 256
                for t in draws)
-    plain = [random_transform(np.random.default_rng(3), (192, 256), 128) for _ in range(3)]
-    assert plain[0] == random_transform(np.random.default_rng(3), (192, 256), 128) and plain[0].py == 0
+    # without it the draws are those of the code before the option (recorded from commit 79ff3bf)
+    rng = np.random.default_rng(3)
+    plain = [random_transform(rng, (192, 256), 128) for _ in range(4)]
+    assert [(t.y, t.x, t.rot, t.flip, t.py, t.px) for t in plain] == [
+        (56, 8, 0, False, 0, 0), (8, 104, 3, True, 0, 0), (0, 8, 1, False, 0, 0), (40, 64, 1, False, 0, 0)]
     image = np.arange(192 * 256).reshape(192, 256)
     t = Transform(16, 40, 64, 64, 1, True, 5, 3)
     assert np.array_equal(t.apply(image), Transform(0, 0, 64, 64, 1, True).apply(image[21:, 43:]))

@@ -28,7 +28,7 @@ Two stages, both deterministic for a seed:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -184,4 +184,4 @@ def random_transform(rng: np.random.Generator, size: tuple[int, int], side: int 
     t = Transform(y, x, side, side, int(rng.integers(0, 4)), bool(rng.integers(0, 2)))
     if not phase:
         return t
-    return Transform(t.y, t.x, t.h, t.w, t.rot, t.flip, int(rng.integers(0, CELL)), int(rng.integers(0, CELL)))
+    return replace(t, py=int(rng.integers(0, CELL)), px=int(rng.integers(0, CELL)))
